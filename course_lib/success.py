@@ -31,6 +31,7 @@ class SuccessConfig:
     epochs: int = 1000  # LR §VI-B: 1000 Rprop epochs
     threshold: float = 0.95  # θ (LR §VI-A): σ ≥ θ counts as success
     step_cost: float = 0.01  # LR §VI-A: cost of a state below the threshold
+    ensemble: int = 1  # nets averaged into σ (LR: one); > 1 lowers σ where the nets disagree
     samples: int = 189  # LR §VI-B: grasp tests the predictor is trained on
     heldout: int = 200  # fresh grasp tests it is measured on (the issue's ≥ 200)
     seed: int = 0  # initial weights
@@ -40,6 +41,8 @@ class SuccessConfig:
             raise ValueError(f"hidden must be ≥ 1, got {self.hidden}")
         if self.epochs < 1:
             raise ValueError(f"epochs must be ≥ 1, got {self.epochs}")
+        if self.ensemble < 1:
+            raise ValueError(f"ensemble must be ≥ 1, got {self.ensemble}")
         if not 0.0 < self.threshold < 1.0:
             raise ValueError(f"threshold must lie in (0, 1), got {self.threshold}")
         if not self.step_cost > 0.0:
@@ -66,27 +69,36 @@ def _points(points: np.ndarray | Iterable[float]) -> np.ndarray:
 
 
 class SuccessPredictor:
-    """σ: hand-image points (n × 2, in [−1, 1]²) → predicted success probability in [0, 1]."""
+    """σ: hand-image points (n × 2, in [−1, 1]²) → predicted success probability in [0, 1].
+
+    With ``config.ensemble`` = k > 1, σ is the mean of k such nets trained from different
+    initial weights (seeds ``seed … seed + k − 1``) on the same tests: where the data are thin
+    the nets disagree and the mean stays below θ (ours; LR train one net).
+    """
 
     def __init__(self, config: SuccessConfig = SuccessConfig()):
         self.config = config
-        self.model = mlp(
-            [2, config.hidden, 1], hidden="sigmoid", output="sigmoid", seed=config.seed
-        )
+        self.models = [
+            mlp([2, config.hidden, 1], hidden="sigmoid", output="sigmoid", seed=config.seed + i)
+            for i in range(config.ensemble)
+        ]
         self.metadata: dict = {}
 
     def fit(self, points: np.ndarray, success: np.ndarray) -> np.ndarray:
-        """Rprop on the squared error for ``config.epochs`` epochs; returns the loss curve."""
+        """Rprop on the squared error for ``config.epochs`` epochs (each net); returns the loss
+        curve (the mean over the nets)."""
         p = _points(points)
         y = np.asarray(success, dtype=float).reshape(-1, 1)
         if len(y) != len(p) or not np.isin(y, (0.0, 1.0)).all():
             raise ValueError("success must hold one 0/1 label per point")
-        return train_rprop(self.model, p, y, RpropConfig(epochs=self.config.epochs))
+        config = RpropConfig(epochs=self.config.epochs)
+        return np.mean([train_rprop(m, p, y, config) for m in self.models], axis=0)
 
     def __call__(self, points: np.ndarray) -> np.ndarray | float:
         """σ at each point; a single (ι_x, ι_y) gives a float."""
         single = np.ndim(points) == 1
-        s = predict(self.model, _points(points))[:, 0]
+        p = _points(points)
+        s = np.mean([predict(m, p)[:, 0] for m in self.models], axis=0)
         return float(s[0]) if single else s
 
     def predicts_success(self, points: np.ndarray) -> np.ndarray | bool:
@@ -103,7 +115,11 @@ class SuccessPredictor:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {"config": self.config.__dict__, **(metadata or {})}
-        weights = {f"w_{k}": v.numpy() for k, v in self.model.state_dict().items()}
+        weights = {
+            f"w{i}_{k}": v.numpy()
+            for i, m in enumerate(self.models)
+            for k, v in m.state_dict().items()
+        }
         np.savez(path, metadata=np.array(json.dumps(meta)), **weights)
         return path
 
@@ -115,8 +131,10 @@ def load_predictor(path: str | Path) -> SuccessPredictor:
     with np.load(Path(path), allow_pickle=False) as f:
         meta = json.loads(str(f["metadata"]))
         pred = SuccessPredictor(SuccessConfig(**meta["config"]))
-        state = {k[2:]: torch.as_tensor(f[k]) for k in f.files if k.startswith("w_")}
-    pred.model.load_state_dict(state)
+        for i, model in enumerate(pred.models):
+            head = f"w{i}_"
+            state = {k[len(head) :]: torch.as_tensor(f[k]) for k in f.files if k.startswith(head)}
+            model.load_state_dict(state)
     pred.metadata = meta
     return pred
 

@@ -77,8 +77,30 @@ def test_save_and_load_round_trip(tmp_path, trained):
     assert loaded.metadata["seed"] == 0 and loaded.config == pred.config
 
 
+def test_an_ensemble_is_the_mean_of_its_nets_and_round_trips(tmp_path):
+    """σ of k nets = the mean of k single nets seeded seed … seed + k − 1, trained alike."""
+    rng = np.random.default_rng(4)
+    points = rng.uniform(-1, 1, (120, 2))
+    labels = two_zones(points)
+    config = success.SuccessConfig(epochs=200, ensemble=3, seed=5)
+    ensemble = success.SuccessPredictor(config)
+    ensemble.fit(points, labels)
+    singles = []
+    for i in range(3):
+        single = success.SuccessPredictor(dataclasses.replace(config, ensemble=1, seed=5 + i))
+        single.fit(points, labels)
+        singles.append(single)
+    test = rng.uniform(-1, 1, (300, 2))
+    np.testing.assert_allclose(ensemble(test), np.mean([s(test) for s in singles], axis=0))
+    assert not np.allclose(singles[0](test), singles[1](test))  # the nets do differ
+    loaded = success.load_predictor(ensemble.save(tmp_path / "e.npz"))
+    np.testing.assert_array_equal(loaded(test), ensemble(test))
+    assert loaded.config.ensemble == 3
+
+
 @pytest.mark.parametrize(
-    "field, value", [("hidden", 0), ("epochs", 0), ("threshold", 1.0), ("step_cost", 0.0)]
+    "field, value",
+    [("hidden", 0), ("epochs", 0), ("threshold", 1.0), ("step_cost", 0.0), ("ensemble", 0)],
 )
 def test_config_rejects_invalid_values_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
