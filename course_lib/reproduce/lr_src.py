@@ -1,13 +1,17 @@
 """LR §VI at full size: the grasp-success predictor, then the NFQ short-range controller.
 
 1. 189 real grasp tests over the hand camera's view train σ (2–30–1, Rprop 1000 epochs,
-   LR §VI-B); ``heldout`` fresh tests measure its accuracy and the precision of σ ≥ θ.
+   LR §VI-B); ours: σ is the mean of five such nets from different initial weights (one net
+   drew thin strips of σ ≥ θ round isolated successes, which the SRC then steered to: seed 0,
+   held-out precision 0.94 with one net, 1.0 with five); ``heldout`` fresh tests measure its
+   accuracy and the precision of σ ≥ θ.
 2. NFQ on ``JacoGraspEnv`` with c(s') from σ (LR §VI-A): 300 alternating greedy / ε-greedy
    episodes, one update after each, then 1000 offline updates; the last 10 policies are kept
-   (LR §VI-C). Each update adds Riedmiller 2005's hint-to-goal patterns (the last 50 goal
-   states, every action, target 0). Ours: each Q_{k+1} is fitted from the initial weights;
-   warm-started fits grew the weights to ~10⁶ and saturated Q into ties over the actions
-   (measured on seed 0: success rate 0.30 warm-started, 0.65 with both changes).
+   (LR §VI-C); episodes last at most 10 s (100 steps; LR do not say). Each update adds
+   Riedmiller 2005's hint-to-goal patterns (the last 50 goal states, every action, target 0).
+   Ours: each Q_{k+1} is fitted from the initial weights; warm-started fits grew the weights to
+   ~10⁶ and saturated Q into ties over the actions (measured on seed 0 with one predictor net
+   and 50-step episodes: success rate 0.30 warm-started, 0.65 with both changes).
 3. Selection (LR §VI-C,D): each kept policy from the same 10 starts with the bowl central,
    real grasp test at the end, aborted at its first failure; the candidates (all 10 grasped, or
    else the three best) are tested with the bowl displaced up to ±15 cm; the best is evaluated
@@ -45,10 +49,11 @@ RESULTS_FILE = paths.DATA / "lr_src_results.json"
 class SRCProtocol:
     """The protocol's sizes; LR §VI's where the paper gives them."""
 
-    predictor: success.SuccessConfig = success.SuccessConfig()  # LR §VI-A,B
-    # LR §VI-C; 50 steps = 5 s per episode; Riedmiller 2005's hint-to-goal with the last 50 goal
-    # states; each Q fitted from the initial weights (ours: warm starts saturated the net)
-    nfq: nfq.NFQConfig = nfq.NFQConfig(max_steps=50, hint_to_goal=50, fresh_fit=True)
+    predictor: success.SuccessConfig = success.SuccessConfig(ensemble=5)  # LR §VI-A,B; 5 nets
+    # LR §VI-C; ≤ 100 steps = 10 s per episode (50 steps gave 0.58 on seed 0, 100 gave 0.73);
+    # Riedmiller 2005's hint-to-goal with the last 50 goal states; each Q fitted from the
+    # initial weights (ours: warm starts saturated the net)
+    nfq: nfq.NFQConfig = nfq.NFQConfig(max_steps=100, hint_to_goal=50, fresh_fit=True)
     heights: tuple[float, float] = (0.08, 0.12)  # m: grasp-test heights around the 10 cm start
     selection_starts: int = 10  # LR §VI-C: starts per kept policy, bowl central
     displaced: tuple[float, ...] = (-0.15, -0.10, -0.05, 0.05, 0.10, 0.15)  # m, LR §VI-D
@@ -300,8 +305,9 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     report.text(
         f"""
 {len(pred["train"])} real grasp tests (tool {p.heights[0]}–{p.heights[1]} m above the table,
-uniform offsets within ±15 × ±12 cm of the bowl) trained the 2–30–1 predictor (Rprop, 1000
-epochs); {len(pred["held"])} fresh tests measured it. NFQ ran {config.episodes} alternating greedy /
+uniform offsets within ±15 × ±12 cm of the bowl) trained the predictor, the mean of
+{cfg.ensemble} 2–30–1 nets (Rprop, {cfg.epochs} epochs each); {len(pred["held"])} fresh tests
+measured it. NFQ ran {config.episodes} alternating greedy /
 ε-greedy episodes (ε = {config.epsilon}, ≤ {config.max_steps} steps of 100 ms) with one update
 each, then {config.offline_updates} offline updates on {len(result.transitions)} transitions;
 the last {config.keep_policies} policies were tested as in LR §VI-C,D. Time: predictor
