@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from course_lib import nfq, paths
+from course_lib.cells.jaco_env import check_heights, within_heights
 from course_lib.success import SuccessPredictor, load_predictor
 
 POLICY_PATH = paths.DATA / "lr_src_policy.npz"
@@ -48,10 +49,20 @@ def state_bounds(cell: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 class ShortRangeController:
-    """A learned SRC: greedy actions of a Q-function, σ ≥ θ as the grasp signal."""
+    """A learned SRC: greedy actions of a Q-function, σ ≥ θ as the grasp signal.
 
-    def __init__(self, q: nfq.QFunction, predictor: SuccessPredictor):
-        self.q, self.predictor = q, predictor
+    ``heights`` (m, ours): σ's verdict counts only with the tool height within this range, the
+    heights of its grasp tests (:class:`~course_lib.cells.jaco_env.PredictorCost`); None: always.
+    """
+
+    def __init__(
+        self,
+        q: nfq.QFunction,
+        predictor: SuccessPredictor,
+        heights: tuple[float, float] | None = None,
+    ):
+        check_heights(heights)
+        self.q, self.predictor, self.heights = q, predictor, heights
 
     def action_index(self, observation: Any) -> int:
         """argmin_b Q(s, b) (LR §V) on s = ``observation.src_state()``; ValueError if the bowl
@@ -64,7 +75,7 @@ class ShortRangeController:
 
     def should_grasp(self, observation: Any) -> bool:
         """σ(ι_x^H, ι_y^H) ≥ θ: the predictor says closing the fingers now would succeed."""
-        if observation.hand is None:
+        if observation.hand is None or not within_heights(observation.tool, self.heights):
             return False
         return bool(self.predictor.predicts_success(observation.hand))
 
@@ -72,8 +83,13 @@ class ShortRangeController:
 def load_src(
     policy: str | Path = POLICY_PATH, predictor: str | Path = PREDICTOR_PATH
 ) -> ShortRangeController:
-    """The committed SRC (written by ``python -m course_lib reproduce lr-src``)."""
-    return ShortRangeController(nfq.load_policy(policy), load_predictor(predictor))
+    """The committed SRC (written by ``python -m course_lib reproduce lr-src``); the height
+    range of σ's verdict is the one stored with the predictor (``metadata["heights"]``)."""
+    sigma = load_predictor(predictor)
+    heights = sigma.metadata.get("heights")
+    return ShortRangeController(
+        nfq.load_policy(policy), sigma, None if heights is None else tuple(heights)
+    )
 
 
 # ---------------------------------------------------------------- running the SRC in the cell
@@ -129,13 +145,16 @@ def train_src(
     config: nfq.NFQConfig,
     seed: int = 0,
     progress: Callable | None = None,
+    heights: tuple[float, float] | None = None,
 ) -> tuple[nfq.TrainingResult, Any]:
     """LR §VI-C: NFQ on ``JacoGraspEnv`` with the predictor's cost (σ ≥ θ: goal at cost 0,
-    else 0.01; the bowl leaving the view: LR's virtual self-transition). Returns the training
-    result and the environment (whose cell can evaluate the policies)."""
+    else 0.01; the bowl leaving the view: LR's virtual self-transition; with ``heights``, σ's
+    verdict counts only within that τ_z range). Returns the training result and the environment
+    (whose cell can evaluate the policies)."""
     from course_lib.cells.jaco_env import JacoGraspEnv, PredictorCost
 
-    cost = PredictorCost(predictor, predictor.config.threshold, predictor.config.step_cost)
+    cfg = predictor.config
+    cost = PredictorCost(predictor, cfg.threshold, cfg.step_cost, heights)
     env = JacoGraspEnv(cost=cost, max_steps=config.max_steps)
     low, high = state_bounds(env.cell)
     learner = nfq.NFQ(nfq.directions_3d(), low, high, config)

@@ -6,6 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import course_lib  # noqa: F401  (registers course_lib/JacoGrasp-v0)
+from course_lib.cells.jaco import Observation
 from course_lib.cells.jaco_env import (
     STAY,
     JacoGraspEnv,
@@ -87,6 +88,17 @@ def test_goal_terminates_with_zero_cost():
     with pytest.raises(gym.error.ResetNeeded):
         e.step(STAY)  # the episode is over
     e.close()
+
+
+def test_a_height_range_gates_the_predictor_s_goal():
+    """With ``heights`` σ ≥ θ is a goal only while τ_z lies within the range (ours)."""
+    cost = PredictorCost(success=lambda point: 1.0, heights=(0.08, 0.12))
+    for z, goal in [(0.10, True), (0.08, True), (0.12, True), (0.079, False), (0.15, False)]:
+        obs = Observation(np.zeros(2), None, 0.0, np.array([0.0, 0.0, z]), np.zeros(2))
+        assert cost(obs) == ((0.0, True) if goal else (0.01, False)), z
+    for bad in [(0.12, 0.08), (0.0, 0.1), (0.1,)]:
+        with pytest.raises(ValueError, match="heights"):
+            PredictorCost(heights=bad)
 
 
 def test_default_cost_is_a_step_cost_until_truncation():

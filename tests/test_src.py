@@ -65,3 +65,14 @@ def test_controller_refuses_a_missing_bowl(cell):
     assert controller.should_grasp(obs) is False
     with pytest.raises(ValueError, match="not visible"):
         controller(obs)
+
+
+def test_sigma_counts_only_at_the_heights_it_was_tested_at(cell):
+    q = nfq.QFunction(nfq.directions_3d(), *src.state_bounds(cell))
+    obs = cell.reset(tool_xyz=(-0.075, 0.0, 0.10), bowl_xy=(0.0, 0.0))
+    sigma = ZonePredictor(obs.hand, 0.05)
+    assert src.ShortRangeController(q, sigma).should_grasp(obs) is True
+    assert src.ShortRangeController(q, sigma, (0.08, 0.12)).should_grasp(obs) is True
+    assert src.ShortRangeController(q, sigma, (0.12, 0.16)).should_grasp(obs) is False
+    with pytest.raises(ValueError, match="heights"):
+        src.ShortRangeController(q, sigma, (0.16, 0.12))

@@ -56,21 +56,40 @@ def _never(point: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class PredictorCost:
-    """LR §VI-A: c(s') = 0 (goal) if σ(ι_x^H, ι_y^H) ≥ θ, else 0.01."""
+    """LR §VI-A: c(s') = 0 (goal) if σ(ι_x^H, ι_y^H) ≥ θ, else 0.01.
+
+    ``heights`` (ours, None in LR): the goal also needs the tool height τ_z within these
+    bounds (m), the heights σ's grasp tests were made at — the image point alone does not say
+    where on the rim the hand is once it is higher or lower (the hand camera is skewed).
+    """
 
     success: Callable[[np.ndarray], float] = _never  # σ: hand point (ι_x^H, ι_y^H) → [0, 1]
     threshold: float = 0.95  # θ (LR §VI-A)
     step_cost: float = 0.01  # cost of a step outside the goal (LR §VI-A)
+    heights: tuple[float, float] | None = None  # m: τ_z range where σ's verdict counts (ours)
 
     def __post_init__(self):
         if not 0.0 < self.threshold <= 1.0:
             raise ValueError(f"threshold must be in (0, 1], got {self.threshold}")
         if not self.step_cost > 0:
             raise ValueError(f"step_cost must be positive, got {self.step_cost}")
+        check_heights(self.heights)
 
     def __call__(self, obs: Observation) -> tuple[float, bool]:
         goal = float(self.success(np.asarray(obs.hand))) >= self.threshold
+        goal = goal and within_heights(obs.tool, self.heights)
         return (0.0 if goal else self.step_cost), goal
+
+
+def check_heights(heights: tuple[float, float] | None) -> None:
+    """ValueError unless ``heights`` is None or (low, high) with 0 < low < high (m)."""
+    if heights is not None and not (len(heights) == 2 and 0.0 < heights[0] < heights[1]):
+        raise ValueError(f"heights must be None or (low, high) with 0 < low < high, got {heights}")
+
+
+def within_heights(tool: np.ndarray, heights: tuple[float, float] | None) -> bool:
+    """True if no height range is set or the tool height τ_z lies within it."""
+    return heights is None or bool(heights[0] <= tool[2] <= heights[1])
 
 
 class JacoGraspEnv(gym.Env):

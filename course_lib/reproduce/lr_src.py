@@ -11,7 +11,10 @@
    Riedmiller 2005's hint-to-goal patterns (the last 50 goal states, every action, target 0).
    Ours: each Q_{k+1} is fitted from the initial weights; warm-started fits grew the weights to
    ~10⁶ and saturated Q into ties over the actions (measured on seed 0 with one predictor net
-   and 50-step episodes: success rate 0.30 warm-started, 0.65 with both changes).
+   and 50-step episodes: success rate 0.30 warm-started, 0.65 with both changes). Also ours:
+   σ's verdict counts only with the tool at the grasp tests' heights (8–12 cm), as the goal in
+   training and as the grasp signal; without that gate the SRC climbed and closed the fingers
+   where the image point no longer meant a rim grasp (8 of 9 failed grasps, 13.5–19.5 cm up).
 3. Selection (LR §VI-C,D): each kept policy from the same 10 starts with the bowl central,
    real grasp test at the end, aborted at its first failure; the candidates (all 10 grasped, or
    else the three best) are tested with the bowl displaced up to ±15 cm; the best is evaluated
@@ -50,11 +53,12 @@ class SRCProtocol:
     """The protocol's sizes; LR §VI's where the paper gives them."""
 
     predictor: success.SuccessConfig = success.SuccessConfig(ensemble=5)  # LR §VI-A,B; 5 nets
-    # LR §VI-C; ≤ 100 steps = 10 s per episode (50 steps gave 0.58 on seed 0, 100 gave 0.73);
+    # LR §VI-C; ≤ 100 steps = 10 s per episode (seed 0, no height gate: 50 steps 0.58, 100 0.73);
     # Riedmiller 2005's hint-to-goal with the last 50 goal states; each Q fitted from the
     # initial weights (ours: warm starts saturated the net)
     nfq: nfq.NFQConfig = nfq.NFQConfig(max_steps=100, hint_to_goal=50, fresh_fit=True)
     heights: tuple[float, float] = (0.08, 0.12)  # m: grasp-test heights around the 10 cm start
+    gate_heights: bool = True  # ours: σ counts only at ``heights`` (seed 0: 0.73 → 0.94)
     selection_starts: int = 10  # LR §VI-C: starts per kept policy, bowl central
     displaced: tuple[float, ...] = (-0.15, -0.10, -0.05, 0.05, 0.10, 0.15)  # m, LR §VI-D
     displaced_starts: int = 10  # LR §VI-D: starts per displaced bowl position
@@ -89,6 +93,11 @@ def versions(seed: int) -> dict:
     }
 
 
+def _gate(p: SRCProtocol) -> tuple[float, float] | None:
+    """The τ_z range where σ's verdict counts (the grasp tests' heights), or None."""
+    return tuple(p.heights) if p.gate_heights else None
+
+
 def train_predictor(cell: JacoCell, seed: int, protocol: SRCProtocol) -> dict:
     """Step 1: grasp tests, σ, and its held-out figures."""
     rng = np.random.default_rng([seed, 1])
@@ -121,7 +130,7 @@ def select_policy(cell, result: nfq.TrainingResult, predictor, seed: int, p: SRC
         for t in src.start_poses(cell, (x, 0.0), p.displaced_starts, rng)
     ]
     q = nfq.QFunction(nfq.directions_3d(), result.learner.q.low, result.learner.q.high)
-    controller = src.ShortRangeController(q, predictor)
+    controller = src.ShortRangeController(q, predictor, _gate(p))
     table = []
     for i, weights in enumerate(_tqdm(result.policies, desc="policy selection")):
         q.load_weights(weights)
@@ -224,19 +233,24 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     cfg = pred["predictor"].config
     predictor.save(
         src.PREDICTOR_PATH,
-        {**meta, "heldout_accuracy": pred["accuracy"], "heldout_precision": pred["precision"]},
+        {
+            **meta,
+            "heldout_accuracy": pred["accuracy"],
+            "heldout_precision": pred["precision"],
+            "heights": list(_gate(p)) if _gate(p) else None,
+        },
     )
     success.save_grasp_tests(TESTS_FILE, pred["train"], pred["held"], meta)
     t_pred = time.perf_counter()
 
     config = dataclasses.replace(p.nfq, seed=seed)
-    result, env = src.train_src(predictor, config, seed=seed, progress=_tqdm)
+    result, env = src.train_src(predictor, config, seed=seed, progress=_tqdm, heights=_gate(p))
     t_nfq = time.perf_counter()
 
     sel = select_policy(cell, result, predictor, seed, p)
     q = nfq.QFunction(nfq.directions_3d(), result.learner.q.low, result.learner.q.high)
     q.load_weights(result.policies[sel["best"]])
-    controller = src.ShortRangeController(q, predictor)
+    controller = src.ShortRangeController(q, predictor, _gate(p))
     rng = np.random.default_rng([seed, 4])
     finals = [
         (t, (x, 0.0))
@@ -310,7 +324,8 @@ uniform offsets within ±15 × ±12 cm of the bowl) trained the predictor, the m
 measured it. NFQ ran {config.episodes} alternating greedy /
 ε-greedy episodes (ε = {config.epsilon}, ≤ {config.max_steps} steps of 100 ms) with one update
 each, then {config.offline_updates} offline updates on {len(result.transitions)} transitions;
-the last {config.keep_policies} policies were tested as in LR §VI-C,D. Time: predictor
+the last {config.keep_policies} policies were tested as in LR §VI-C,D. σ's verdict (goal and grasp
+signal) counted only at tool heights {_gate(p) or "any"} m. Time: predictor
 {figures["predictor_seconds"]} s, NFQ {figures["nfq_seconds"]} s, evaluation
 {figures["evaluation_seconds"]} s.
 """
