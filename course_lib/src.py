@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from course_lib import nfq, paths
-from course_lib.cells.jaco_env import check_heights, within_heights
+from course_lib.cells.jaco_env import JacoGraspEnv, PredictorCost, check_heights, within_heights
 from course_lib.success import SuccessPredictor, load_predictor
 
 POLICY_PATH = paths.DATA / "lr_src_policy.npz"
@@ -151,8 +151,6 @@ def train_src(
     else 0.01; the bowl leaving the view: LR's virtual self-transition; with ``heights``, σ's
     verdict counts only within that τ_z range). Returns the training result and the environment
     (whose cell can evaluate the policies)."""
-    from course_lib.cells.jaco_env import JacoGraspEnv, PredictorCost
-
     cfg = predictor.config
     cost = PredictorCost(predictor, cfg.threshold, cfg.step_cost, heights)
     env = JacoGraspEnv(cost=cost, max_steps=config.max_steps)

@@ -95,7 +95,7 @@ def versions(seed: int) -> dict:
 
 def _gate(p: SRCProtocol) -> tuple[float, float] | None:
     """The τ_z range where σ's verdict counts (the grasp tests' heights), or None."""
-    return tuple(p.heights) if p.gate_heights else None
+    return p.heights if p.gate_heights else None
 
 
 def train_predictor(cell: JacoCell, seed: int, protocol: SRCProtocol) -> dict:
@@ -237,7 +237,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
             **meta,
             "heldout_accuracy": pred["accuracy"],
             "heldout_precision": pred["precision"],
-            "heights": list(_gate(p)) if _gate(p) else None,
+            "heights": _gate(p),
         },
     )
     success.save_grasp_tests(TESTS_FILE, pred["train"], pred["held"], meta)
