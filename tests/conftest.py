@@ -8,7 +8,17 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 os.environ.setdefault("PYDEVD_DISABLE_FILE_VALIDATION", "1")
 
+import pytest  # noqa: E402
 from hypothesis import settings  # noqa: E402
 
 settings.register_profile("course", deadline=None, max_examples=200)
 settings.load_profile("course")
+
+
+@pytest.fixture(scope="module")
+def hand_cell():
+    """A Jaco cell without the table camera (the short-range tasks need only the hand's)."""
+    from course_lib.cells.jaco import JacoCell
+
+    with JacoCell(render_table=False) as c:
+        yield c

@@ -10,7 +10,6 @@ import pytest
 import torch
 
 from course_lib import nfq, src, success
-from course_lib.cells.jaco import JacoCell
 from course_lib.cells.jaco_env import action_to_direction
 from course_lib.reproduce import lr_src
 
@@ -27,13 +26,6 @@ def results():
     return lr_src.load_results()
 
 
-@pytest.fixture(scope="module")
-def cell():
-    c = JacoCell(render_table=False)
-    yield c
-    c.close()
-
-
 def test_predictor_reproduces_its_stored_heldout_figures(results):
     predictor = success.load_predictor(src.PREDICTOR_PATH)
     train, held, meta = success.load_grasp_tests(lr_src.TESTS_FILE)
@@ -48,20 +40,20 @@ def test_predictor_reproduces_its_stored_heldout_figures(results):
     assert meta["seed"] == predictor.metadata["seed"] == results["metadata"]["seed"]
 
 
-def test_stored_grasp_tests_give_the_same_labels(cell):
+def test_stored_grasp_tests_give_the_same_labels(hand_cell):
     train, _, _ = success.load_grasp_tests(lr_src.TESTS_FILE)
     picks = np.r_[np.flatnonzero(train.success)[:3], np.flatnonzero(~train.success)[:3]]
     for i in picks:
-        obs = cell.reset(tool_xyz=train.tool[i], bowl_xy=train.bowl[i])
+        obs = hand_cell.reset(tool_xyz=train.tool[i], bowl_xy=train.bowl[i])
         np.testing.assert_allclose(obs.hand, train.points[i], atol=1e-6)
-        assert cell.grasp_test().success == train.success[i]
+        assert hand_cell.grasp_test().success == train.success[i]
 
 
-def test_committed_src_still_grasps_from_stored_starts(cell, results):
+def test_committed_src_still_grasps_from_stored_starts(hand_cell, results):
     controller = src.load_src()
     assert controller.q.metadata["src_success_rate"] == results["figures"]["src_success_rate"]
     stored = results["final"][::15][:7]  # one start per bowl position
-    rerun = [src.run_src(cell, controller, r["start"], r["bowl"]) for r in stored]
+    rerun = [src.run_src(hand_cell, controller, r["start"], r["bowl"]) for r in stored]
     before = sum(r["outcome"] == "grasped" for r in stored)
     after = sum(r.success for r in rerun)
     assert after >= before - 1, ([r["outcome"] for r in stored], [r.outcome for r in rerun])

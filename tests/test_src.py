@@ -5,7 +5,6 @@ import pytest
 import torch
 
 from course_lib import nfq, src, success
-from course_lib.cells.jaco import JacoCell
 
 torch.set_num_threads(1)
 
@@ -23,53 +22,46 @@ class ZonePredictor(success.SuccessPredictor):
         return float(s[0]) if np.ndim(points) == 1 else s
 
 
-@pytest.fixture(scope="module")
-def cell():
-    c = JacoCell(render_table=False)
-    yield c
-    c.close()
-
-
-def test_state_bounds_contain_the_states_met_over_the_area(cell):
-    low, high = src.state_bounds(cell)
+def test_state_bounds_contain_the_states_met_over_the_area(hand_cell):
+    low, high = src.state_bounds(hand_cell)
     rng = np.random.default_rng(0)
-    for tool in src.start_poses(cell, (0.0, 0.0), 5, rng):
-        obs = cell.reset(tool_xyz=tool, bowl_xy=(0.0, 0.0))
+    for tool in src.start_poses(hand_cell, (0.0, 0.0), 5, rng):
+        obs = hand_cell.reset(tool_xyz=tool, bowl_xy=(0.0, 0.0))
         for a in ([1, 0, 0], [0, -1, 1], [-1, 1, -1]):
-            obs = cell.step(a)
+            obs = hand_cell.step(a)
             if obs.hand is not None:
                 s = obs.src_state()
                 assert np.all(s >= low) and np.all(s <= high), (s, low, high)
 
 
-def test_run_src_stops_safely_and_grasps_where_sigma_fires(cell):
-    q = nfq.QFunction(nfq.directions_3d(), *src.state_bounds(cell))
+def test_run_src_stops_safely_and_grasps_where_sigma_fires(hand_cell):
+    q = nfq.QFunction(nfq.directions_3d(), *src.state_bounds(hand_cell))
     stay = src.ShortRangeController(q, ZonePredictor(radius=0.0))
     q.load_weights({k: v * 0 for k, v in q.weights().items()})  # Q ≡ 0.5: ties → action 0
-    timeout = src.run_src(cell, stay, (-0.07, 0.0, 0.10), (0.0, 0.0), max_steps=3)
+    timeout = src.run_src(hand_cell, stay, (-0.07, 0.0, 0.10), (0.0, 0.0), max_steps=3)
     assert timeout.outcome in ("timeout", "lost") and timeout.steps <= 3
     assert timeout.hand.shape[1] == 2 and timeout.tool.shape[1] == 3
     # σ fires at the start: the controller closes the fingers at once, and physics decides
-    obs = cell.reset(tool_xyz=(-0.075, 0.0, 0.10), bowl_xy=(0.0, 0.0))
+    obs = hand_cell.reset(tool_xyz=(-0.075, 0.0, 0.10), bowl_xy=(0.0, 0.0))
     grasp_now = src.ShortRangeController(q, ZonePredictor(obs.hand, 0.05))
-    run = src.run_src(cell, grasp_now, (-0.075, 0.0, 0.10), (0.0, 0.0))
+    run = src.run_src(hand_cell, grasp_now, (-0.075, 0.0, 0.10), (0.0, 0.0))
     assert run.steps == 0 and run.outcome in ("grasped", "dropped")
     assert run.success == (run.outcome == "grasped")
 
 
-def test_controller_refuses_a_missing_bowl(cell):
-    q = nfq.QFunction(nfq.directions_3d(), *src.state_bounds(cell))
+def test_controller_refuses_a_missing_bowl(hand_cell):
+    q = nfq.QFunction(nfq.directions_3d(), *src.state_bounds(hand_cell))
     controller = src.ShortRangeController(q, ZonePredictor())
-    obs = cell.reset(tool_xyz=(0.0, 0.0, 0.10), bowl_xy=(0.0, 0.0))
+    obs = hand_cell.reset(tool_xyz=(0.0, 0.0, 0.10), bowl_xy=(0.0, 0.0))
     obs.hand = None
     assert controller.should_grasp(obs) is False
     with pytest.raises(ValueError, match="not visible"):
         controller(obs)
 
 
-def test_sigma_counts_only_at_the_heights_it_was_tested_at(cell):
-    q = nfq.QFunction(nfq.directions_3d(), *src.state_bounds(cell))
-    obs = cell.reset(tool_xyz=(-0.075, 0.0, 0.10), bowl_xy=(0.0, 0.0))
+def test_sigma_counts_only_at_the_heights_it_was_tested_at(hand_cell):
+    q = nfq.QFunction(nfq.directions_3d(), *src.state_bounds(hand_cell))
+    obs = hand_cell.reset(tool_xyz=(-0.075, 0.0, 0.10), bowl_xy=(0.0, 0.0))
     sigma = ZonePredictor(obs.hand, 0.05)
     assert src.ShortRangeController(q, sigma).should_grasp(obs) is True
     assert src.ShortRangeController(q, sigma, (0.08, 0.12)).should_grasp(obs) is True
