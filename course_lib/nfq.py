@@ -238,29 +238,35 @@ class QFunction:
             at += p.numel()
         opt = torch.optim.Rprop([flat], config.lr, config.etas, config.step_sizes)
         xt, yt = x.T.contiguous(), y.reshape(1, -1)
-        n, last = len(layers), len(layers) - 1
+        n, last, patterns = len(layers), len(layers) - 1, xt.shape[1]
         sigmoid_out = self.output == "sigmoid"
-        d_sigmoid = torch.ops.aten.sigmoid_backward  # δ·a·(1 − a) in one pass
-        history = np.empty(config.epochs)
+        # every intermediate lives in a buffer allocated once: fresh 10⁴-column tensors each
+        # epoch cost page faults (system time); the arithmetic, and so the result, is the same
+        acts = [xt, *(torch.empty(layer.out_features, patterns) for layer in layers)]
+        deltas = [torch.empty(layer.out_features, patterns) for layer in layers]
+        err = torch.empty(1, patterns)
+        d_sigmoid = torch.ops.aten.sigmoid_backward.grad_input  # δ·a·(1 − a) in one pass
+        history = torch.empty(config.epochs)
         with torch.no_grad():
             for epoch in range(config.epochs):
-                acts = [xt]  # forward: a_{l+1} = σ(W_l a_l + b_l), units × patterns
-                for i in range(n):
-                    z = torch.addmm(w[2 * i + 1][:, None], w[2 * i], acts[-1])
-                    acts.append(torch.sigmoid(z) if (i < last or sigmoid_out) else z)
-                err = acts[-1] - yt
-                history[epoch] = float(err.pow(2).mean())
-                delta = err * (2.0 / err.shape[1])  # ∂E/∂output
+                for i in range(n):  # forward: a_{l+1} = σ(W_l a_l + b_l), units × patterns
+                    torch.addmm(w[2 * i + 1][:, None], w[2 * i], acts[i], out=acts[i + 1])
+                    if i < last or sigmoid_out:
+                        torch.sigmoid(acts[i + 1], out=acts[i + 1])
+                torch.sub(acts[-1], yt, out=err)
+                history[epoch] = err.pow(2).mean()
+                delta = torch.mul(err, 2.0 / patterns, out=deltas[last])  # ∂E/∂output
                 if sigmoid_out:
-                    delta = d_sigmoid(delta, acts[-1])
+                    d_sigmoid(delta, acts[-1], grad_input=delta)
                 for i in range(last, -1, -1):  # backward
                     torch.mm(delta, acts[i].T, out=g[2 * i])
                     torch.sum(delta, 1, out=g[2 * i + 1])
                     if i:
-                        delta = d_sigmoid(w[2 * i].T @ delta, acts[i])
+                        below = torch.mm(w[2 * i].T, delta, out=deltas[i - 1])
+                        delta = d_sigmoid(below, acts[i], grad_input=below)
                 opt.step()
             torch.nn.utils.vector_to_parameters(flat.detach(), params)
-        return history
+        return history.numpy().astype(np.float64)
 
     def weights(self) -> dict[str, np.ndarray]:
         """A copy of the parameters as float32 arrays (what a saved policy holds)."""
