@@ -276,6 +276,44 @@ class QFunction:
         self.model.load_state_dict({k: torch.as_tensor(np.asarray(v)) for k, v in weights.items()})
 
 
+class MeanQ:
+    """Acts greedily on the mean of several Q-functions' values (ours, not LR's).
+
+    The policies of consecutive NFQ iterations can differ a lot (LR §VI-D: performance
+    "fluctuating around the optimum"); averaging the last few Q-functions' values before the
+    argmin smooths that out, as Averaged-DQN (Anschel et al. 2017) does for its targets.
+    Duck-types the parts of :class:`QFunction` a controller uses.
+    """
+
+    def __init__(self, members: Sequence[QFunction]):
+        if not members:
+            raise ValueError("MeanQ needs at least one Q-function")
+        first = members[0]
+        for m in members[1:]:
+            pairs = ((m.actions, first.actions), (m.low, first.low), (m.high, first.high))
+            if not all(a.shape == b.shape and np.array_equal(a, b) for a, b in pairs):
+                raise ValueError("MeanQ's members must share actions and state scaling")
+        self.members = list(members)
+        self.actions, self.low, self.high = first.actions, first.low, first.high
+        self.metadata: dict = {}
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.low)
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.actions)
+
+    def all_actions(self, states: np.ndarray) -> np.ndarray:
+        """The members' mean Q(s, b), shape (n_states, n_actions)."""
+        return np.mean([m.all_actions(states) for m in self.members], axis=0)
+
+    def greedy(self, states: np.ndarray) -> np.ndarray:
+        """argmin_b of the mean Q(s, b) per state."""
+        return np.argmin(self.all_actions(states), axis=1)
+
+
 def targets(q: QFunction, batch: Transitions, gamma: float = 1.0, failure_cost=None) -> np.ndarray:
     """The NFQ pattern set's targets for every stored transition (Riedmiller 2005, Fig. 1).
 
@@ -458,31 +496,46 @@ def _goal_states(data: Transitions, n: int) -> np.ndarray | None:
 # ---------------------------------------------------------------- saved policies
 
 
-def save_policy(path: str | Path, q: QFunction, metadata: dict | None = None) -> Path:
-    """Write a Q-function (weights, action encodings, state scaling, metadata) as ``.npz``."""
+def save_policy(path: str | Path, q: QFunction | MeanQ, metadata: dict | None = None) -> Path:
+    """Write a Q-function (weights, action encodings, state scaling, metadata) as ``.npz``;
+    a :class:`MeanQ` stores each member's weights (``w0_…``, ``w1_…``, …)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    meta = {"hidden": list(q.hidden), "output": q.output, **(metadata or {})}
+    members = q.members if isinstance(q, MeanQ) else [q]
+    first = members[0]
+    if any((m.hidden, m.output) != (first.hidden, first.output) for m in members):
+        raise ValueError("a saved MeanQ's members must share hidden sizes and output")
+    meta = {"hidden": list(first.hidden), "output": first.output, **(metadata or {})}
+    if isinstance(q, MeanQ):
+        meta["members"] = len(members)
+        weights = {f"w{i}_{k}": v for i, m in enumerate(members) for k, v in m.weights().items()}
+    else:
+        weights = {f"w_{k}": v for k, v in q.weights().items()}
     np.savez(
         path,
-        actions=q.actions,
-        low=q.low,
-        high=q.high,
+        actions=first.actions,
+        low=first.low,
+        high=first.high,
         metadata=np.array(json.dumps(meta)),
-        **{f"w_{k}": v for k, v in q.weights().items()},
+        **weights,
     )
     return path
 
 
-def load_policy(path: str | Path) -> QFunction:
+def load_policy(path: str | Path) -> QFunction | MeanQ:
     """Load a Q-function written by :func:`save_policy` (plain arrays, no pickle).
 
-    The result's :meth:`QFunction.greedy` is the policy; ``.metadata`` holds what was saved.
+    The result's ``greedy`` is the policy; ``.metadata`` holds what was saved.
     """
     with np.load(Path(path), allow_pickle=False) as f:
         meta = json.loads(str(f["metadata"]))
-        q = QFunction(f["actions"], f["low"], f["high"], meta["hidden"], output=meta["output"])
-        q.load_weights({k[2:]: f[k] for k in f.files if k.startswith("w_")})
+        prefixes = [f"w{i}_" for i in range(meta["members"])] if "members" in meta else ["w_"]
+        members = []
+        for prefix in prefixes:
+            q = QFunction(f["actions"], f["low"], f["high"], meta["hidden"], output=meta["output"])
+            q.load_weights({k[len(prefix) :]: f[k] for k in f.files if k.startswith(prefix)})
+            members.append(q)
+    q = MeanQ(members) if "members" in meta else members[0]
     q.metadata = meta
     return q
 

@@ -33,10 +33,10 @@ OUTCOMES = ("grasped", "dropped", "lost", "timeout")  # how an SRC run can end
 
 def state_bounds(cell: Any) -> tuple[np.ndarray, np.ndarray]:
     """Fixed [low, high] per SRC state component (ι_x, ι_y, θ0, τ_z, v_x, v_y) for the Q-MLP's
-    input scaling: the image's [−1, 1]; θ0 as measured at the working area's corners, ±0.1 rad;
-    the area's heights; ±2 × the tool speed."""
+    input scaling: the image's [−1, 1]; θ0 as measured at the corners of the tool's travel
+    limits, ±0.1 rad; the area's heights; ±2 × the tool speed."""
     cfg = cell.config
-    lo, hi = cfg.area_low, cfg.area_high
+    lo, hi = cfg.travel_low, cfg.travel_high
     theta = [
         cell.reset(tool_xyz=(x, y, cfg.start_height)).theta0
         for x in (lo[0], hi[0])

@@ -102,6 +102,7 @@ def test_bad_images_and_ranges_raise():
         ("bowl_positions", (0.0, 0.3)),
         ("hand_camera", (4, 4)),
         ("finger_closed", 2.0),
+        ("travel_margin", -0.01),
     ],
 )
 def test_invalid_config_names_the_field(field, value):
@@ -132,7 +133,7 @@ def test_reset_puts_tool_and_bowl_where_asked(cell):
     assert cell.time == 0.0
     assert isinstance(obs, Observation) and obs.tool.shape == (3,)
     np.testing.assert_allclose(cell.tool_rotation[:, 2], (0, 0, -1), atol=1e-3)  # pointing down
-    with pytest.raises(ValueError, match="outside the working area"):
+    with pytest.raises(ValueError, match="outside the tool.s travel limits"):
         cell.reset(tool_xyz=(0.3, 0, 0.1))
     with pytest.raises(ValueError, match="bowl_xy"):
         cell.reset(bowl_xy=(0.2, 0.0))  # off the working area
@@ -168,11 +169,16 @@ def test_theta0_turns_with_the_tool_and_the_hand_turns_with_it(cell):
     assert abs(turn - abs(th_left - th_right)) < 0.01
 
 
-def test_tool_is_clipped_to_the_working_area(cell):
+def test_tool_is_clipped_to_its_travel_limits(cell):
+    cfg = cell.config
+    assert cfg.travel_margin > 0  # the area lengthened along x only
+    np.testing.assert_allclose(cfg.travel_high - cfg.area_high, [cfg.travel_margin, 0, 0])
     cell.reset(tool_xyz=(0.15, 0.08, 0.24))
-    for _ in range(12):
+    for _ in range(30):  # 15 cm along each axis: past every limit
         cell.step((1, 1, 1))
-    np.testing.assert_allclose(cell.tool_position, cell.config.area_high, atol=2.5e-3)
+    np.testing.assert_allclose(cell.tool_position, cfg.travel_high, atol=2.5e-3)
+    cell.move_to((-1.0, -1.0, 0.0))
+    np.testing.assert_allclose(cell.tool_position, cfg.travel_low, atol=2.5e-3)
 
 
 def test_bad_actions_raise(cell):

@@ -52,6 +52,9 @@ def test_stored_grasp_tests_give_the_same_labels(hand_cell):
 def test_committed_src_still_grasps_from_stored_starts(hand_cell, results):
     controller = src.load_src()
     assert controller.q.metadata["src_success_rate"] == results["figures"]["src_success_rate"]
+    assert controller.q.metadata["policy"] == results["figures"]["src_policy"]
+    if results["figures"]["src_policy"].startswith("mean"):
+        assert isinstance(controller.q, nfq.MeanQ)
     stored = results["final"][::15][:7]  # one start per bowl position
     rerun = [src.run_src(hand_cell, controller, r["start"], r["bowl"]) for r in stored]
     before = sum(r["outcome"] == "grasped" for r in stored)

@@ -251,6 +251,32 @@ def test_saved_policy_round_trips(tmp_path):
     assert loaded.metadata["seed"] == 3 and loaded.output == "sigmoid"
 
 
+def test_mean_q_averages_its_members_and_acts_on_the_mean():
+    members = [small_q(seed) for seed in range(3)]
+    mean = nfq.MeanQ(members)
+    s = np.random.default_rng(2).uniform(-1, 1, (40, 3))
+    values = np.stack([m.all_actions(s) for m in members])
+    np.testing.assert_allclose(mean.all_actions(s), values.mean(axis=0), rtol=1e-12)
+    np.testing.assert_array_equal(mean.greedy(s), values.mean(axis=0).argmin(axis=1))
+    # the mean's choice is not simply one member's: on some state it differs from each
+    assert all(np.any(mean.greedy(s) != m.greedy(s)) for m in members)
+    np.testing.assert_array_equal(nfq.MeanQ(members[:1]).greedy(s), members[0].greedy(s))
+
+
+def test_mean_q_round_trips_and_rejects_mismatched_members(tmp_path):
+    mean = nfq.MeanQ([small_q(seed) for seed in range(3)])
+    loaded = nfq.load_policy(nfq.save_policy(tmp_path / "m.npz", mean, {"seed": 7}))
+    assert isinstance(loaded, nfq.MeanQ) and len(loaded.members) == 3
+    s = np.random.default_rng(0).uniform(-1, 1, (20, 3))
+    np.testing.assert_array_equal(loaded.all_actions(s), mean.all_actions(s))
+    assert loaded.metadata["seed"] == 7 and loaded.metadata["members"] == 3
+    other = nfq.QFunction(nfq.directions_3d(), [-1, -1, 0], [1, 1, 0.3], (5, 4))
+    with pytest.raises(ValueError, match="share actions and state scaling"):
+        nfq.MeanQ([small_q(0), other])
+    with pytest.raises(ValueError, match="at least one"):
+        nfq.MeanQ([])
+
+
 @pytest.mark.parametrize("output", ["sigmoid", None])
 def test_hand_written_backprop_matches_autograd_rprop(output):
     """QFunction.fit back-propagates by hand; the same Rprop run through autograd agrees."""

@@ -18,10 +18,12 @@ Frames and units (metres, seconds, radians):
 - the tool point τ is dm-control's ``gripsite``, between the fingertips.
 
 Control (LR §VI-A): every 100 ms the tool moves ``speed`` m/s along each axis of an action
-a ∈ {−1, 0, 1}³, clipped to the working area. Damped-least-squares IK on ``mj_jacSite`` turns
-the period's end point into joint targets (position and the hand's orientation relative to the
-base link); integrated-velocity servos plus velocity feed-forward track the straight joint-space
-ramp to them. Gravity compensation stands in for the Jaco's own controller.
+a ∈ {−1, 0, 1}³, clipped to the travel limits: the working area, lengthened by ``travel_margin``
+(5 cm) at each end of its long side so that a bowl at ±15 cm can be grasped on either rim.
+Damped-least-squares IK on ``mj_jacSite`` turns the period's end point into joint targets
+(position and the hand's orientation relative to the base link); integrated-velocity servos
+plus velocity feed-forward track the straight joint-space ramp to them. Gravity compensation
+stands in for the Jaco's own controller.
 """
 
 from __future__ import annotations
@@ -60,6 +62,9 @@ class JacoConfig:
     area_size: tuple[float, float, float] = (0.35, 0.20, 0.20)  # m, x × y × z (LR §III)
     area_centre: tuple[float, float] = (0.0, 0.45)  # m, world xy of the area's centre (ours)
     area_floor: float = 0.05  # m, lowest tool height (just above the rim): z in 0.05 … 0.25
+    # m the tool may travel past each end of the long side (ours: the outer rim zone of a bowl
+    # at ±15 cm lies ≈ 7.5 cm beyond it, i.e. up to 5 cm outside the 35 cm area; LR are silent)
+    travel_margin: float = 0.05
     start_height: float = 0.10  # m above the table at an episode's start (LR §VI-C)
     bowl_range: float = 0.15  # m, the bowl's x within ±0.15 (LR §III: 30 cm on the long side)
     bowl_positions: tuple[float, ...] = (-0.15, 0.0, 0.15)  # m, 15 cm apart (LR §VI-C)
@@ -89,6 +94,8 @@ class JacoConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
         if len(self.area_size) != 3 or min(self.area_size) <= 0:
             raise ValueError(f"area_size must be three positive lengths, got {self.area_size!r}")
+        if not 0 <= self.travel_margin <= 0.1:
+            raise ValueError(f"travel_margin must be in [0, 0.1] m, got {self.travel_margin!r}")
         if not 0 < self.area_floor < 0.3:
             raise ValueError(f"area_floor must be in (0, 0.3) m, got {self.area_floor!r}")
         z_lo, z_hi = self.area_floor, self.area_floor + self.area_size[2]
@@ -127,6 +134,16 @@ class JacoConfig:
         """Upper corner of the working area (area frame, m)."""
         x, y, z = self.area_size
         return np.array([x / 2, y / 2, self.area_floor + z])
+
+    @property
+    def travel_low(self) -> np.ndarray:
+        """Lower corner of the box the tool may move in: the area, ``travel_margin`` longer in x."""
+        return self.area_low - np.array([self.travel_margin, 0.0, 0.0])
+
+    @property
+    def travel_high(self) -> np.ndarray:
+        """Upper corner of the box the tool may move in (see :attr:`travel_low`)."""
+        return self.area_high + np.array([self.travel_margin, 0.0, 0.0])
 
 
 @dataclass
@@ -426,9 +443,9 @@ class JacoCell:
         xyz = np.asarray(tool_xyz, dtype=float)
         if xyz.shape != (3,) or not np.all(np.isfinite(xyz)):
             raise ValueError(f"{name} must be three finite numbers, got {tool_xyz!r}")
-        lo, hi = self.config.area_low, self.config.area_high
+        lo, hi = self.config.travel_low, self.config.travel_high
         if np.any(xyz < lo - 1e-9) or np.any(xyz > hi + 1e-9):
-            raise ValueError(f"{name} {xyz} lies outside the working area {lo} … {hi}")
+            raise ValueError(f"{name} {xyz} lies outside the tool's travel limits {lo} … {hi}")
         return xyz
 
     def reset(self, tool_xyz=None, bowl_xy=None, rng: np.random.Generator | None = None):
@@ -573,7 +590,7 @@ class JacoCell:
         a = self.check_action(action)
         cfg = self.config
         step = a * cfg.speed * cfg.control_period
-        self._command = np.clip(self._command + step, cfg.area_low, cfg.area_high)
+        self._command = np.clip(self._command + step, cfg.travel_low, cfg.travel_high)
         self._period_to(self._world(self._command))
 
     def step(self, action) -> Observation:
@@ -582,15 +599,15 @@ class JacoCell:
         return self.observe()
 
     def move_to(self, tool_xyz, max_time: float | None = None, tol: float = 0.002) -> Observation:
-        """Move the tool in a straight line to ``tool_xyz`` (area frame, clipped to the area) at
-        up to ``move_speed``, one control period at a time, until within ``tol`` m or after
-        ``max_time`` s (default: enough for the distance plus 0.5 s). Call it again each period
-        with a new target to re-evaluate (LR §VII)."""
+        """Move the tool in a straight line to ``tool_xyz`` (area frame, clipped to the travel
+        limits) at up to ``move_speed``, one control period at a time, until within ``tol`` m or
+        after ``max_time`` s (default: enough for the distance plus 0.5 s). Call it again each
+        period with a new target to re-evaluate (LR §VII)."""
         cfg = self.config
         xyz = np.asarray(tool_xyz, dtype=float)
         if xyz.shape != (3,) or not np.all(np.isfinite(xyz)):
             raise ValueError(f"tool_xyz must be three finite numbers, got {tool_xyz!r}")
-        goal = np.clip(xyz, cfg.area_low, cfg.area_high)
+        goal = np.clip(xyz, cfg.travel_low, cfg.travel_high)
         if max_time is None:
             max_time = np.linalg.norm(goal - self._command) / cfg.move_speed + 0.5
         periods = max(1, int(round(max_time / cfg.control_period)))
@@ -609,7 +626,7 @@ class JacoCell:
             delta *= reach / dist
         self._command = self._command + delta
         if clip:
-            self._command = np.clip(self._command, cfg.area_low, cfg.area_high)
+            self._command = np.clip(self._command, cfg.travel_low, cfg.travel_high)
         self._period_to(self._world(self._command))
 
     # ------------------------------------------------------------------ sensing

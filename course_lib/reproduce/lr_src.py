@@ -17,9 +17,11 @@
    where the image point no longer meant a rim grasp (8 of 9 failed grasps, 13.5–19.5 cm up).
 3. Selection (LR §VI-C,D): each kept policy from the same 10 starts with the bowl central,
    real grasp test at the end, aborted at its first failure; the candidates (all 10 grasped, or
-   else the three best) are tested with the bowl displaced up to ±15 cm; the best is evaluated
-   on fresh starts inside the activation area over seven bowl positions and mapped from a grid
-   of starts relative to the bowl (Fig. 5).
+   else the three best) are tested with the bowl displaced up to ±15 cm, and the best is LR's
+   choice. Ours: the SRC acts on the mean Q of all the kept policies (``nfq.MeanQ``; single
+   policies swing between iterations). Both are evaluated on the same fresh starts inside the
+   activation area over seven bowl positions; the SRC is mapped from a grid of starts relative
+   to the bowl (Fig. 5).
 
 Artifacts (``course_lib/data/``): ``lr_grasp_tests.npz``, ``lr_predictor.npz``,
 ``lr_src_policy.npz``, ``lr_src_results.json``.
@@ -56,7 +58,9 @@ class SRCProtocol:
     # LR §VI-C; ≤ 100 steps = 10 s per episode (seed 0, no height gate: 50 steps 0.58, 100 0.73);
     # Riedmiller 2005's hint-to-goal with the last 50 goal states; each Q fitted from the
     # initial weights (ours: warm starts saturated the net)
-    nfq: nfq.NFQConfig = nfq.NFQConfig(max_steps=100, hint_to_goal=50, fresh_fit=True)
+    nfq: nfq.NFQConfig = nfq.NFQConfig(
+        max_steps=100, hint_to_goal=50, fresh_fit=True, keep_policies=20
+    )
     heights: tuple[float, float] = (0.08, 0.12)  # m: grasp-test heights around the 10 cm start
     gate_heights: bool = True  # ours: σ counts only at ``heights`` (seed 0: 0.73 → 0.94)
     selection_starts: int = 10  # LR §VI-C: starts per kept policy, bowl central
@@ -67,11 +71,23 @@ class SRCProtocol:
     map_dx: tuple[float, ...] = tuple(np.round(np.linspace(-0.12, 0.12, 9), 4))  # m, Fig. 5
     map_dy: tuple[float, ...] = tuple(np.round(np.linspace(-0.09, 0.09, 7), 4))  # m
     map_bowls: tuple[float, ...] = (-0.05, 0.0, 0.05)  # m: bowl positions of the Fig. 5 grid
+    selected_from: int = 10  # LR §VI-C: the selection tests the last 10 kept policies
+    # ours: the SRC acts on the mean Q of all kept policies (nfq.MeanQ, the last 20), not on the
+    # one LR's selection picks; single policies swing between iterations (seed 0, 30 kept, 105
+    # fresh starts: 38–103 successes each; the mean of the last 5/10/20/30: 104/102/104/104)
+    act_on_mean: bool = True
+    # torch threads (ours): two make a 16k-pattern NFQ fit ~1.4× faster on this 2-core machine;
+    # the figures depend on the count (summation order), so it is part of the protocol
+    threads: int = 2
 
     def __post_init__(self) -> None:
-        for name in ("selection_starts", "displaced_starts", "final_starts"):
+        for name in ("selection_starts", "displaced_starts", "final_starts", "threads"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be ≥ 1, got {getattr(self, name)}")
+        if not 1 <= self.selected_from <= self.nfq.keep_policies:
+            raise ValueError(
+                f"selected_from must lie in 1 … nfq.keep_policies, got {self.selected_from}"
+            )
         if not 0.0 < self.heights[0] <= self.heights[1]:
             raise ValueError(f"heights must be 0 < low ≤ high, got {self.heights}")
         if not (self.final_bowls and self.map_bowls and self.map_dx and self.map_dy):
@@ -132,14 +148,15 @@ def select_policy(cell, result: nfq.TrainingResult, predictor, seed: int, p: SRC
     q = nfq.QFunction(nfq.directions_3d(), result.learner.q.low, result.learner.q.high)
     controller = src.ShortRangeController(q, predictor, _gate(p))
     table = []
-    for i, weights in enumerate(_tqdm(result.policies, desc="policy selection")):
+    policies = result.policies[-p.selected_from :]
+    for i, weights in enumerate(_tqdm(policies, desc="policy selection")):
         q.load_weights(weights)
         ev = src.evaluate(cell, controller, central, abort_on_failure=True)
         table.append({"policy": i, "central_successes": ev.successes, "tested": len(ev.runs)})
     full = [row for row in table if row["central_successes"] == p.selection_starts]
     candidates = full or sorted(table, key=lambda r: (-r["central_successes"], -r["policy"]))[:3]
     for row in _tqdm(candidates, desc="displaced bowl"):
-        q.load_weights(result.policies[row["policy"]])
+        q.load_weights(policies[row["policy"]])
         ev = src.evaluate(cell, controller, displaced)
         row["displaced_successes"], row["displaced_tested"] = ev.successes, len(ev.runs)
         row["displaced_mean_steps"] = ev.mean_steps
@@ -151,6 +168,13 @@ def select_policy(cell, result: nfq.TrainingResult, predictor, seed: int, p: SRC
         ),
     )
     return {"table": table, "best": best["policy"], "all_success": len(full)}
+
+
+def _q_function(result: nfq.TrainingResult, weights: dict) -> nfq.QFunction:
+    """A kept policy's weights as a Q-function with the learner's actions and state scaling."""
+    q = nfq.QFunction(nfq.directions_3d(), result.learner.q.low, result.learner.q.high)
+    q.load_weights(weights)
+    return q
 
 
 def failure_map(cell, controller, p: SRCProtocol) -> dict:
@@ -224,9 +248,9 @@ def _figures(report: Report, pred: dict, result, fmap: dict, traj, n_bowls: int)
 def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dict:
     """The whole protocol; writes the artifacts and the report section, returns the figures."""
     t0 = time.perf_counter()
-    torch.set_num_threads(1)
     p = protocol
-    meta = versions(seed)
+    torch.set_num_threads(p.threads)
+    meta = {**versions(seed), "torch_threads": p.threads}
     cell = JacoCell(render_table=False)
     pred = train_predictor(cell, seed, p)
     predictor = pred["predictor"]
@@ -248,8 +272,8 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     t_nfq = time.perf_counter()
 
     sel = select_policy(cell, result, predictor, seed, p)
-    q = nfq.QFunction(nfq.directions_3d(), result.learner.q.low, result.learner.q.high)
-    q.load_weights(result.policies[sel["best"]])
+    single = _q_function(result, result.policies[-p.selected_from :][sel["best"]])
+    q = nfq.MeanQ([_q_function(result, w) for w in result.policies]) if p.act_on_mean else single
     controller = src.ShortRangeController(q, predictor, _gate(p))
     rng = np.random.default_rng([seed, 4])
     finals = [
@@ -258,6 +282,10 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         for t in src.start_poses(cell, (x, 0.0), p.final_starts, rng)
     ]
     final = src.evaluate(cell, controller, finals, progress=lambda s: _tqdm(s, desc="final"))
+    single_final = final  # LR's choice, one policy, on the same starts
+    if p.act_on_mean:
+        lr_choice = src.ShortRangeController(single, predictor, _gate(p))
+        single_final = src.evaluate(cell, lr_choice, finals, progress=lambda s: _tqdm(s, desc="LR"))
     fmap = failure_map(cell, controller, p)
     t_eval = time.perf_counter()
 
@@ -275,7 +303,9 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         "nfq_transitions": len(result.transitions),
         "policies_all_success": sel["all_success"],
         "best_policy": sel["best"],
+        "src_policy": f"mean of the last {len(result.policies)}" if p.act_on_mean else "best",
         "src_success_rate": round(final.rate, 4),
+        "src_success_rate_best_policy": round(single_final.rate, 4),
         "src_eval_starts": len(final.runs),
         "src_eval_object_positions": len(p.final_bowls),
         "src_mean_steps": None if np.isnan(final.mean_steps) else round(final.mean_steps, 2),
@@ -288,7 +318,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         "nfq_seconds": round(t_nfq - t_pred, 1),
         "evaluation_seconds": round(t_eval - t_nfq, 1),
     }
-    meta_policy = {**meta, "best_of_last": config.keep_policies, "index": sel["best"]}
+    meta_policy = {**meta, "policy": figures["src_policy"], "lr_selection_index": sel["best"]}
     meta_policy["nfq_config"] = nfq.config_dict(config)
     meta_policy["src_success_rate"] = figures["src_success_rate"]
     nfq.save_policy(src.POLICY_PATH, q, meta_policy)
@@ -310,6 +340,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
                     }
                     for st, b, r in zip(final.starts, final.bowls, final.runs, strict=True)
                 ],
+                "final_best_policy": [r.outcome for r in single_final.runs],
                 "trajectories": [np.round(r.hand, 4).tolist() for r in traj],
                 "fig5": {k: np.asarray(v).tolist() for k, v in fmap.items()},
             },
@@ -324,7 +355,8 @@ uniform offsets within ±15 × ±12 cm of the bowl) trained the predictor, the m
 measured it. NFQ ran {config.episodes} alternating greedy /
 ε-greedy episodes (ε = {config.epsilon}, ≤ {config.max_steps} steps of 100 ms) with one update
 each, then {config.offline_updates} offline updates on {len(result.transitions)} transitions;
-the last {config.keep_policies} policies were tested as in LR §VI-C,D. σ's verdict (goal and grasp
+the last {p.selected_from} policies were tested as in LR §VI-C,D, and the SRC acts on
+{figures["src_policy"]} (LR: the best one). σ's verdict (goal and grasp
 signal) counted only at tool heights {_gate(p) or "any"} m. Time: predictor
 {figures["predictor_seconds"]} s, NFQ {figures["nfq_seconds"]} s, evaluation
 {figures["evaluation_seconds"]} s.
@@ -351,6 +383,7 @@ signal) counted only at tool heights {_gate(p) or "any"} m. Time: predictor
             ("precision of σ ≥ 0.95", figures["predictor_precision_at_threshold"], "–"),
             ("policies grasping from all 10 starts", figures["policies_all_success"], "3 of 10"),
             ("SRC success rate (activation area)", figures["src_success_rate"], "all starts"),
+            ("… with LR's choice of one policy", figures["src_success_rate_best_policy"], "–"),
             ("robot time in training (s)", figures["interaction_time_s"], "35 min"),
         ],
         caption="Headline figures beside LR §VI-D's",
