@@ -225,7 +225,7 @@ def _figures(report: Report, pred: dict, result, fmap: dict, traj, n_bowls: int)
         ylabel="start y − bowl y (cm)",
         title="Failed grasps by start (hatched: activation area |ι^H| ≤ 0.9)",
     )
-    report.figure(fig, "fig5", "Failed grasps of the chosen policy by start (cf. LR Fig. 5)")
+    report.figure(fig, "fig5", "Failed grasps of the SRC by start (cf. LR Fig. 5)")
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4), layout="constrained")
     steps = [e["steps"] for e in result.episodes]
@@ -241,7 +241,7 @@ def _figures(report: Report, pred: dict, result, fmap: dict, traj, n_bowls: int)
         ax[1].plot(*run.hand[0], "o", ms=3)
     ax[1].contour(axis, axis, sigma, [pred["predictor"].config.threshold], colors="k")
     ax[1].set(xlim=(-1, 1), ylim=(1, -1), xlabel="ι_x^H", ylabel="ι_y^H")
-    ax[1].set_title("chosen policy: paths of the bowl in the hand image")
+    ax[1].set_title("the SRC: paths of the bowl in the hand image")
     report.figure(fig, "training", "NFQ episodes and SRC trajectories in the hand image")
 
 
