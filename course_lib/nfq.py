@@ -140,7 +140,32 @@ def directions_3d() -> np.ndarray:
     return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
 
 
-class QFunction:
+class GreedyQ:
+    """What every Q-function here offers a controller: ``actions``, the state scaling
+    ``low``/``high``, ``all_actions(states)`` and the greedy policy derived from it."""
+
+    actions: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    metadata: dict
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.low)
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.actions)
+
+    def all_actions(self, states: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def greedy(self, states: np.ndarray) -> np.ndarray:
+        """argmin_b Q(s, b) per state (LR §V): the greedy policy's action indices."""
+        return np.argmin(self.all_actions(states), axis=1)
+
+
+class QFunction(GreedyQ):
     """Q(s, a) as an MLP on (scaled state, action encoding) with sigmoid hidden layers.
 
     ``actions`` (n_actions × k) are the encodings fed to the network; ``low``/``high`` map each
@@ -169,15 +194,7 @@ class QFunction:
         sizes = [self.state_dim + self.actions.shape[1], *self.hidden, 1]
         self.model = mlp(sizes, hidden="sigmoid", output=output, seed=seed).float()
         self._actions_t = torch.as_tensor(self.actions, dtype=torch.float32)
-        self.metadata: dict = {}  # filled by load_policy
-
-    @property
-    def state_dim(self) -> int:
-        return len(self.low)
-
-    @property
-    def n_actions(self) -> int:
-        return len(self.actions)
+        self.metadata = {}  # filled by load_policy
 
     def scale(self, states: np.ndarray) -> torch.Tensor:
         """States mapped onto [−1, 1] per component, as a float32 tensor."""
@@ -214,10 +231,6 @@ class QFunction:
         """Q(s_i, a_i) for paired rows."""
         with torch.no_grad():
             return self.model(self.inputs(states, actions)).numpy()[:, 0].astype(np.float64)
-
-    def greedy(self, states: np.ndarray) -> np.ndarray:
-        """argmin_b Q(s, b) per state (LR §V): the greedy policy's action indices."""
-        return np.argmin(self.all_actions(states), axis=1)
 
     def fit(self, x: torch.Tensor, y: torch.Tensor, config: RpropConfig) -> np.ndarray:
         """Full-batch Rprop (``torch.optim.Rprop``) on the mean squared error; returns the loss
@@ -276,13 +289,12 @@ class QFunction:
         self.model.load_state_dict({k: torch.as_tensor(np.asarray(v)) for k, v in weights.items()})
 
 
-class MeanQ:
+class MeanQ(GreedyQ):
     """Acts greedily on the mean of several Q-functions' values (ours, not LR's).
 
     The policies of consecutive NFQ iterations can differ a lot (LR §VI-D: performance
     "fluctuating around the optimum"); averaging the last few Q-functions' values before the
     argmin smooths that out, as Averaged-DQN (Anschel et al. 2017) does for its targets.
-    Duck-types the parts of :class:`QFunction` a controller uses.
     """
 
     def __init__(self, members: Sequence[QFunction]):
@@ -291,27 +303,15 @@ class MeanQ:
         first = members[0]
         for m in members[1:]:
             pairs = ((m.actions, first.actions), (m.low, first.low), (m.high, first.high))
-            if not all(a.shape == b.shape and np.array_equal(a, b) for a, b in pairs):
+            if not all(np.array_equal(a, b) for a, b in pairs):
                 raise ValueError("MeanQ's members must share actions and state scaling")
         self.members = list(members)
         self.actions, self.low, self.high = first.actions, first.low, first.high
-        self.metadata: dict = {}
-
-    @property
-    def state_dim(self) -> int:
-        return len(self.low)
-
-    @property
-    def n_actions(self) -> int:
-        return len(self.actions)
+        self.metadata = {}
 
     def all_actions(self, states: np.ndarray) -> np.ndarray:
         """The members' mean Q(s, b), shape (n_states, n_actions)."""
         return np.mean([m.all_actions(states) for m in self.members], axis=0)
-
-    def greedy(self, states: np.ndarray) -> np.ndarray:
-        """argmin_b of the mean Q(s, b) per state."""
-        return np.argmin(self.all_actions(states), axis=1)
 
 
 def targets(q: QFunction, batch: Transitions, gamma: float = 1.0, failure_cost=None) -> np.ndarray:

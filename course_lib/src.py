@@ -57,7 +57,7 @@ class ShortRangeController:
 
     def __init__(
         self,
-        q: nfq.QFunction,
+        q: nfq.GreedyQ,
         predictor: SuccessPredictor,
         heights: tuple[float, float] | None = None,
     ):

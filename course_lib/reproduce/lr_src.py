@@ -43,6 +43,7 @@ from tqdm import tqdm
 
 from course_lib import nfq, paths, src, success
 from course_lib.cells.jaco import JacoCell
+from course_lib.cells.jaco_env import check_heights
 from course_lib.report import Report
 
 COMMAND = "python -m course_lib reproduce lr-src"
@@ -76,7 +77,7 @@ class SRCProtocol:
     # one LR's selection picks; single policies swing between iterations (seed 0, 30 kept, 105
     # fresh starts: 38–103 successes each; the mean of the last 5/10/20/30: 104/102/104/104)
     act_on_mean: bool = True
-    # torch threads (ours): two make a 16k-pattern NFQ fit ~1.4× faster on this 2-core machine;
+    # torch threads (ours): two make a 14k-pattern NFQ fit ~1.25× faster here (0.46 → 0.37 s);
     # the figures depend on the count (summation order), so it is part of the protocol
     threads: int = 2
 
@@ -88,8 +89,7 @@ class SRCProtocol:
             raise ValueError(
                 f"selected_from must lie in 1 … nfq.keep_policies, got {self.selected_from}"
             )
-        if not 0.0 < self.heights[0] <= self.heights[1]:
-            raise ValueError(f"heights must be 0 < low ≤ high, got {self.heights}")
+        check_heights(self.heights)
         if not (self.final_bowls and self.map_bowls and self.map_dx and self.map_dy):
             raise ValueError("final_bowls, map_bowls, map_dx and map_dy must not be empty")
 
@@ -137,7 +137,7 @@ def train_predictor(cell: JacoCell, seed: int, protocol: SRCProtocol) -> dict:
 
 
 def select_policy(cell, result: nfq.TrainingResult, predictor, seed: int, p: SRCProtocol):
-    """Step 3 (LR §VI-C,D): the selection table and the chosen policy's index."""
+    """Step 3 (LR §VI-C,D): the selection table, LR's chosen policy and its index."""
     rng = np.random.default_rng([seed, 3])
     central = [(t, (0.0, 0.0)) for t in src.start_poses(cell, (0.0, 0.0), p.selection_starts, rng)]
     displaced = [
@@ -145,18 +145,16 @@ def select_policy(cell, result: nfq.TrainingResult, predictor, seed: int, p: SRC
         for x in p.displaced
         for t in src.start_poses(cell, (x, 0.0), p.displaced_starts, rng)
     ]
-    q = nfq.QFunction(nfq.directions_3d(), result.learner.q.low, result.learner.q.high)
-    controller = src.ShortRangeController(q, predictor, _gate(p))
+    policies = [_q_function(result, w) for w in result.policies[-p.selected_from :]]
     table = []
-    policies = result.policies[-p.selected_from :]
-    for i, weights in enumerate(_tqdm(policies, desc="policy selection")):
-        q.load_weights(weights)
+    for i, q in enumerate(_tqdm(policies, desc="policy selection")):
+        controller = src.ShortRangeController(q, predictor, _gate(p))
         ev = src.evaluate(cell, controller, central, abort_on_failure=True)
         table.append({"policy": i, "central_successes": ev.successes, "tested": len(ev.runs)})
     full = [row for row in table if row["central_successes"] == p.selection_starts]
     candidates = full or sorted(table, key=lambda r: (-r["central_successes"], -r["policy"]))[:3]
     for row in _tqdm(candidates, desc="displaced bowl"):
-        q.load_weights(policies[row["policy"]])
+        controller = src.ShortRangeController(policies[row["policy"]], predictor, _gate(p))
         ev = src.evaluate(cell, controller, displaced)
         row["displaced_successes"], row["displaced_tested"] = ev.successes, len(ev.runs)
         row["displaced_mean_steps"] = ev.mean_steps
@@ -167,7 +165,8 @@ def select_policy(cell, result: nfq.TrainingResult, predictor, seed: int, p: SRC
             -r["displaced_mean_steps"],
         ),
     )
-    return {"table": table, "best": best["policy"], "all_success": len(full)}
+    chosen = policies[best["policy"]]
+    return {"table": table, "best": best["policy"], "all_success": len(full), "policy": chosen}
 
 
 def _q_function(result: nfq.TrainingResult, weights: dict) -> nfq.QFunction:
@@ -272,7 +271,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     t_nfq = time.perf_counter()
 
     sel = select_policy(cell, result, predictor, seed, p)
-    single = _q_function(result, result.policies[-p.selected_from :][sel["best"]])
+    single = sel["policy"]
     q = nfq.MeanQ([_q_function(result, w) for w in result.policies]) if p.act_on_mean else single
     controller = src.ShortRangeController(q, predictor, _gate(p))
     rng = np.random.default_rng([seed, 4])
