@@ -203,17 +203,21 @@ def test_step_counts_mark_failures_and_summarise():
     assert summary["eq5_fewer"] == 1.0
 
 
-def test_the_oversized_net_loses_the_output_shifted_goal_outside_its_data():
-    wide = mp.oversized_1d()
-    assert wide.s.min() > -50 and wide.s.max() < 200  # data far from −300 px
-    f6 = servo.output_shift(wide.f, [-300.0])
-    zeros = m1.zero_crossings(f6, -320, 320)
-    assert zeros.size == 2 and zeros[0] == pytest.approx(-300.0, abs=1e-6)
-    assert servo.jacobian(f6, [-300.0])[0, 0] < 0  # the goal repels
-    run = mp.run_1d(f6, wide.world, 0.0, 0.3)
-    assert run.converged and run.sensors[-1, 0] == pytest.approx(zeros[1], abs=1e-2)
-    f5 = servo.input_shift(wide.f, [-300.0], [wide.s_ref_learned])
-    assert mp.run_1d(f5, wide.world, 0.0, 0.3).sensors[-1, 0] == pytest.approx(-300, abs=1e-2)
+def test_some_over_sized_nets_lose_a_goal_outside_their_data():
+    """WH §II-C's caveat as a rate over ten draws, not one draw's outcome: whether a 1-8-1 net
+    bends back outside its data flips with the BLAS kernel. Measured over seeds 0–9: eq. 6 lost
+    the goal in 4 (default and AVX2 kernels) to 7 (SSE4_2) draws, eq. 5 in 2 to 3."""
+    draws = mp.outside_goal_draws(-300.0, range(10))
+    half_width = draws[0].net.world.half_width
+    for d in draws:
+        assert d.net.s.min() > -50 and d.net.s.max() < 200  # data far from −300 px
+        assert np.abs(d.crossings + 300.0).min() < 1e-6  # eq. 6 vanishes at S_g by construction
+        if d.eq6_repels:  # the run ends at another crossing or leaves the image
+            assert not d.eq6_reached
+            assert np.abs(d.crossings - d.eq6_end).min() < 1e-2 or abs(d.eq6_end) > half_width
+    assert sum(not d.eq6_reached for d in draws) >= 2
+    assert sum(not d.eq5_reached for d in draws) >= 1  # the input shift is no guarantee either
+    assert any(d.eq6_repels and d.eq5_reached for d in draws)  # but it rescues some draws
 
 
 def test_both_shifts_reach_goals_in_two_dimensions():

@@ -223,13 +223,21 @@ def test_reach1d_passes_gymnasiums_env_checker():
         env.step(3)
 
 
-def test_nfq_learns_the_1d_reach_task():
-    """30 alternating greedy/ε-greedy episodes + 60 offline updates; the best of the last 10
-    policies (LR §VI-C's selection) reaches the off-centre goal from ≥ 90 % of 30 fresh starts."""
+def reach_1d_best_rate(seed: int) -> float:
+    """30 alternating greedy/ε-greedy episodes + 60 offline updates with the SRC's recipe
+    (hint-to-goal, each Q fitted from the initial weights); the goal rate from 30 fresh starts of
+    the best of the last 10 policies (LR §VI-C's selection)."""
     env = Reach1DEnv(Reach1DConfig(step=0.15, width=0.1, max_steps=40))
-    cfg = nfq.NFQConfig(rprop=RpropConfig(100), episodes=30, offline_updates=60, max_steps=40)
+    cfg = nfq.NFQConfig(
+        rprop=RpropConfig(100),
+        episodes=30,
+        offline_updates=60,
+        max_steps=40,
+        hint_to_goal=100,
+        fresh_fit=True,
+    )
     learner = nfq.NFQ(nfq.one_hot_actions(3), [-1], [1], cfg)
-    result = nfq.train(env, learner, seed=0)
+    result = nfq.train(env, learner, seed=seed)
     assert len(result.policies) == 10 and result.learner.updates == 90
     rates = []
     for weights in result.policies:
@@ -239,7 +247,16 @@ def test_nfq_learns_the_1d_reach_task():
             for i in range(30)
         ]
         rates.append(np.mean(np.array(outcomes) == nfq.GOAL))
-    assert max(rates) >= 0.9, rates
+    return max(rates)
+
+
+def test_nfq_learns_the_1d_reach_task_at_most_seeds():
+    """A claim over seeds, not one seed's bits: the best kept policy reaches the goal from ≥ 90 %
+    of the starts at ≥ 4 of seeds 0–4. Measured on four MKL kernels (default, AVX2, AVX,
+    SSE4_2): 5 of 5 on each; over seeds 0–9, 35 of 40 (seed, kernel) runs. A learner that does
+    not bootstrap its targets reaches no seed."""
+    rates = [reach_1d_best_rate(seed) for seed in range(5)]
+    assert sum(r >= 0.9 for r in rates) >= 4, rates
 
 
 def test_saved_policy_round_trips(tmp_path):

@@ -97,6 +97,54 @@ def oversized_1d(seed: int = 1) -> Learned1D:
     return Learned1D(world, f, s, m, float(zeros[0]))
 
 
+@dataclass(frozen=True)
+class OutsideGoalDraw:
+    """One over-sized net (one seed) and what each shift does with a goal outside its data."""
+
+    seed: int
+    net: Learned1D
+    crossings: np.ndarray  # every zero crossing of the output-shifted mapping (px)
+    eq6_repels: bool  # eq. 6's slope at the goal is negative: the goal is no stable point
+    eq6_end: float  # where an eq. 6 run from the start stops (px)
+    eq5_end: float  # where an eq. 5 run from the start stops (px)
+    eq6_reached: bool
+    eq5_reached: bool
+
+
+def outside_goal_draws(
+    goal: float = -300.0,
+    seeds: Sequence[int] = range(10),
+    start: float = 0.0,
+    rho: float = 0.3,
+    tol: float = 1e-2,
+) -> list[OutsideGoalDraw]:
+    """WH §II-C's caveat over draws: an over-sized net per seed, both shifts to ``goal``.
+
+    Whether a net bends back outside its data is a property of the draw (and even of the last
+    bits of its arithmetic), so the chapter reports how often each shift loses the goal.
+    """
+    draws = []
+    for seed in seeds:
+        net = oversized_1d(int(seed))
+        f6 = servo.output_shift(net.f, [goal])
+        f5 = servo.input_shift(net.f, [goal], [net.s_ref_learned])
+        end6 = float(run_1d(f6, net.world, start, rho).sensors[-1, 0])
+        end5 = float(run_1d(f5, net.world, start, rho).sensors[-1, 0])
+        draws.append(
+            OutsideGoalDraw(
+                int(seed),
+                net,
+                m1.zero_crossings(f6, *_range(net.world)),
+                bool(servo.jacobian(f6, [goal])[0, 0] < 0),
+                end6,
+                end5,
+                abs(end6 - goal) < tol,
+                abs(end5 - goal) < tol,
+            )
+        )
+    return draws
+
+
 def _range(world: m1.PanCamera) -> tuple[float, float]:
     low, high = world.sensed_range
     return float(low[0]), float(high[0])
