@@ -28,6 +28,7 @@ stands in for the Jaco's own controller.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -352,6 +353,8 @@ class JacoCell:
         )
         self._overview: dict[tuple, Camera] = {}
         self._rel_rot = self._reference_orientation()
+        # called with the cell after each reset and each control period (animation frames)
+        self.recorder: Callable[[JacoCell], None] | None = None
         self.reset()
 
     # ------------------------------------------------------------------ kinematics
@@ -481,6 +484,7 @@ class JacoCell:
         self._simulate(25)  # let the bowl settle on the table (50 ms)
         self._bowl_rest_z = float(d.xpos[self._bowl, 2])
         d.time = 0.0
+        self._record()
         return self.observe()
 
     def _place_bowl(self, bowl_xy) -> None:
@@ -576,6 +580,7 @@ class JacoCell:
         self._velocity = (self.data.site_xpos[self._site, :2] - start) / (
             steps * self.model.opt.timestep
         )
+        self._record()
 
     @staticmethod
     def check_action(action) -> np.ndarray:
@@ -684,7 +689,17 @@ class JacoCell:
     def _hold(self, duration: float) -> None:
         self._set_ctrl(np.zeros(N_ARM))
         self._velocity = np.zeros(2)
-        self._simulate(round(duration / self.model.opt.timestep))
+        steps = round(duration / self.model.opt.timestep)
+        period = round(self.config.control_period / self.model.opt.timestep)
+        while steps > 0:  # in control periods while a recorder watches (the same physics)
+            n = steps if self.recorder is None else min(period, steps)
+            self._simulate(n)
+            self._record()
+            steps -= n
+
+    def _record(self) -> None:
+        if self.recorder is not None:
+            self.recorder(self)
 
     def grasp_test(self) -> GraspOutcome:
         """Descend to grasp_height, close the fingers, lift lift_height, hold; success iff the

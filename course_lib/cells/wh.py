@@ -17,6 +17,7 @@ short-range range finders; in front of it stands the octagonal ORU with two dark
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -169,6 +170,8 @@ class WHCell:
         seed_q = np.radians([0.0, 40.0, 95.0, 0.0, -45.0, 0.0])
         self.q_reference = self.solve_ik(self.reference, seed_q)
         self.blob_config = blobs.BlobConfig(threshold=config.blob_threshold)
+        # called with the cell after each placement and each motion command (animation frames)
+        self.recorder: Callable[[WHCell], None] | None = None
         self.place(self.reference)
 
     # ------------------------------------------------------------ geometry and kinematics
@@ -241,6 +244,7 @@ class WHCell:
         self.data.qvel[:] = 0
         self.data.ctrl[:] = q
         mujoco.mj_forward(self.model, self.data)
+        self._record()
         return self.pose()
 
     def place_at_motion(self, motion) -> np.ndarray:
@@ -263,6 +267,11 @@ class WHCell:
         for _ in range(self.config.settle_steps):
             mujoco.mj_step(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)
+        self._record()
+
+    def _record(self) -> None:
+        if self.recorder is not None:
+            self.recorder(self)
 
     # ------------------------------------------------------------ sensors
 
