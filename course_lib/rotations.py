@@ -25,47 +25,51 @@ discontinuous (this is what Chapter 01 measures):
   is made unique by ``w ≥ 0`` and, when ``w == 0`` exactly, by making the first non-zero of
   (x, y, z) positive (SciPy's canonical form); axis and rotation vector inherit that choice.
 
-Invalid input raises ``ValueError`` naming the problem: a wrong shape, non-finite values, a matrix
-that is not orthonormal, a reflection (det −1), a non-unit axis or quaternion, a degenerate 6-D
-vector.
+Invalid input raises ``ValueError`` naming the argument and the problem (checks from
+:mod:`course_lib.validate`): a wrong shape, non-numeric or non-finite values, an angle beyond
+±``MAX_ANGLE``, a matrix that is not orthonormal, a reflection (det −1), a non-unit axis or
+quaternion, a degenerate 6-D vector, a matrix whose nearest rotation is not unique.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from course_lib import validate
+
 ORTHONORMAL_TOL = 1e-6  # max |RᵀR − I| accepted as a rotation matrix
 UNIT_TOL = 1e-6  # max |‖v‖ − 1| accepted for unit axes and quaternions
 _SMALL = 1e-8  # below this the series expansions are exact to double precision
 _LOCK = 1e-12  # cos pitch (rpy) or sin β (Z-Y-Z) below this counts as the singular set
+# largest |angle| (rad) accepted: beyond it float64 angles are spaced more than 1e-10 rad apart,
+# and a rotation vector's squared norm soon overflows (a 1e200 rad vector gave an all-NaN R)
+MAX_ANGLE = 1e6
+MAX_SIXD = 1e150  # largest |entry| of a 6-D vector: its square must not overflow float64
+_RANK_TOL = 1e-12  # relative singular-value gap below which a nearest rotation is not unique
 
 
 # ---------------------------------------------------------------- validation
 
 
 def _vectors(x, k: int, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
-    if a.ndim < 1 or a.shape[-1] != k:
-        raise ValueError(f"{name} must have shape (..., {k}), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains non-finite values")
+    return validate.array(x, name, (..., k))
+
+
+def _angles(a: np.ndarray, name: str) -> np.ndarray:
+    if a.size and np.abs(a).max() > MAX_ANGLE:
+        raise ValueError(
+            f"{name} must be at most {MAX_ANGLE:g} rad in magnitude, got {np.abs(a).max():.3g}"
+        )
     return a
 
 
 def _scalars(x, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains non-finite values")
-    return a
+    return _angles(validate.array(x, name), name)
 
 
 def as_rotation_matrix(R, name: str = "R") -> np.ndarray:
     """``R`` as a float64 array of rotation matrices, or ``ValueError`` saying what is wrong."""
-    a = np.asarray(R, dtype=np.float64)
-    if a.ndim < 2 or a.shape[-2:] != (3, 3):
-        raise ValueError(f"{name} must have shape (..., 3, 3), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains non-finite values")
+    a = validate.array(R, name, (..., 3, 3))
     if a.size:
         err = np.abs(np.swapaxes(a, -1, -2) @ a - np.eye(3)).max()
         if err > ORTHONORMAL_TOL:
@@ -118,7 +122,7 @@ def rot_z(angle) -> np.ndarray:
 
 def rpy_to_matrix(rpy) -> np.ndarray:
     """``(roll, pitch, yaw)`` → ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (Craig §2.8)."""
-    a = _vectors(rpy, 3, "rpy")
+    a = _angles(_vectors(rpy, 3, "rpy"), "rpy")
     return rot_z(a[..., 2]) @ rot_y(a[..., 1]) @ rot_x(a[..., 0])
 
 
@@ -142,7 +146,7 @@ def matrix_to_rpy(R) -> np.ndarray:
 
 def zyz_to_matrix(zyz) -> np.ndarray:
     """``(α, β, γ)`` → ``R = Rz(α) Ry(β) Rz(γ)`` (Craig §2.8)."""
-    a = _vectors(zyz, 3, "zyz")
+    a = _angles(_vectors(zyz, 3, "zyz"), "zyz")
     return rot_z(a[..., 0]) @ rot_y(a[..., 1]) @ rot_z(a[..., 2])
 
 
@@ -225,8 +229,8 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 def rotvec_to_matrix(rotvec) -> np.ndarray:
     """Rotation vector θ·n → ``R = I + (sin θ/θ) [r]× + ((1 − cos θ)/θ²) [r]×²`` (Rodrigues)."""
-    r = _vectors(rotvec, 3, "rotvec")
-    t = np.linalg.norm(r, axis=-1)
+    r = _angles(_vectors(rotvec, 3, "rotvec"), "rotvec")
+    t = _angles(np.linalg.norm(r, axis=-1), "the norm of rotvec")
     small = t < _SMALL
     ts = np.where(small, 1.0, t)
     a = np.where(small, 1 - t**2 / 6, np.sin(ts) / ts)
@@ -251,6 +255,7 @@ def axis_angle_to_matrix(axis, angle) -> np.ndarray:
     """Unit ``axis`` (..., 3) and ``angle`` (...) → R (Rodrigues)."""
     n = _unit(_vectors(axis, 3, "axis"), "axis")
     t = _scalars(angle, "angle")
+    validate.broadcast("axis's batch", n.shape[:-1], "angle", t.shape)
     return rotvec_to_matrix(n * t[..., None])
 
 
@@ -277,6 +282,10 @@ def sixd_to_matrix(d) -> np.ndarray:
     """Any two non-parallel 3-vectors ``(a1, a2)`` → R by Gram–Schmidt (Zhou et al. 2019):
     ``b1 = a1/‖a1‖``, ``b2 = normalise(a2 − (b1·a2) b1)``, ``b3 = b1 × b2``."""
     d = _vectors(d, 6, "sixd")
+    if d.size and np.abs(d).max() > MAX_SIXD:
+        raise ValueError(
+            f"sixd entries must be at most {MAX_SIXD:g} in magnitude (squares overflow)"
+        )
     a1, a2 = d[..., :3], d[..., 3:]
     n1 = np.linalg.norm(a1, axis=-1, keepdims=True)
     if d.size and n1.min() < _SMALL:
@@ -294,13 +303,14 @@ def sixd_to_matrix(d) -> np.ndarray:
 
 
 def nearest_rotation(M) -> np.ndarray:
-    """The rotation closest to a 3×3 matrix in the Frobenius norm (SVD, det fixed to +1)."""
-    M = np.asarray(M, dtype=np.float64)
-    if M.ndim < 2 or M.shape[-2:] != (3, 3):
-        raise ValueError(f"M must have shape (..., 3, 3), got {M.shape}")
-    if not np.all(np.isfinite(M)):
-        raise ValueError("M contains non-finite values")
-    U, _, Vt = np.linalg.svd(M)
+    """The rotation closest to a 3×3 matrix in the Frobenius norm (SVD, det fixed to +1).
+
+    ValueError for M of rank ≤ 1 (the zero matrix, say), which is equally far from a whole
+    family of rotations: no single answer would be right."""
+    M = validate.array(M, "M", (..., 3, 3))
+    U, s, Vt = np.linalg.svd(M)
+    if M.size and np.any(s[..., 1] <= _RANK_TOL * s[..., 0]):
+        raise ValueError("M has rank ≤ 1: its nearest rotation is not unique")
     D = np.ones(M.shape[:-1])
     D[..., 2] = np.sign(np.linalg.det(U @ Vt))
     return (U * D[..., None, :]) @ Vt
@@ -308,7 +318,9 @@ def nearest_rotation(M) -> np.ndarray:
 
 def geodesic_angle(R1, R2) -> np.ndarray:
     """Angle in [0, π] of the rotation R1ᵀR2: the geodesic distance on SO(3)."""
-    M = np.swapaxes(as_rotation_matrix(R1, "R1"), -1, -2) @ as_rotation_matrix(R2, "R2")
+    R1, R2 = as_rotation_matrix(R1, "R1"), as_rotation_matrix(R2, "R2")
+    validate.broadcast("R1", R1.shape, "R2", R2.shape)
+    M = np.swapaxes(R1, -1, -2) @ R2
     s = 0.5 * np.linalg.norm(
         np.stack(
             [M[..., 2, 1] - M[..., 1, 2], M[..., 0, 2] - M[..., 2, 0], M[..., 1, 0] - M[..., 0, 1]],

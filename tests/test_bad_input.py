@@ -1,0 +1,151 @@
+"""Bad input at the public entry points: a clear error naming the argument, never a value.
+
+Each case asserts the exception type and that the message names the argument. Where the input
+is a space (any string, any non-integral float, any NaN position...), hypothesis draws from it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from course_lib import rotations as rot
+from course_lib import validate
+
+FAST = settings(max_examples=40, deadline=None)
+
+
+def raises(exc: type[Exception], name: str):
+    """pytest.raises(exc) whose message must contain ``name`` literally."""
+    return pytest.raises(exc, match=_literal(name))
+
+
+def _literal(text: str) -> str:
+    import re
+
+    return re.escape(text)
+
+
+non_finite = st.sampled_from([math.nan, math.inf, -math.inf])
+not_numbers = st.one_of(st.text(max_size=5), st.none(), st.booleans(), st.just([1, "a"]))
+non_integral = st.floats(allow_nan=False, allow_infinity=False).filter(lambda x: x != int(x))
+
+
+# ---------------------------------------------------------------- the shared vocabulary
+
+
+@FAST
+@given(not_numbers)
+def test_real_rejects_non_numbers_with_a_type_error(value):
+    with raises(validate.ArgumentTypeError, "speed"):
+        validate.real(value, "speed")
+
+
+def test_argument_type_error_is_both_type_and_value_error():
+    assert issubclass(validate.ArgumentTypeError, TypeError)
+    assert issubclass(validate.ArgumentTypeError, ValueError)
+
+
+@FAST
+@given(non_finite)
+def test_real_rejects_non_finite(value):
+    with raises(ValueError, "lr"):
+        validate.real(value, "lr")
+
+
+@FAST
+@given(st.one_of(non_integral, st.booleans(), st.text(max_size=3)))
+def test_count_rejects_floats_bools_and_strings(value):
+    with raises(validate.ArgumentTypeError, "epochs"):
+        validate.count(value, "epochs")
+
+
+def test_count_and_real_accept_numpy_scalars_and_keep_valid_values():
+    assert validate.count(np.int64(3), "n") == 3 and type(validate.count(np.int64(3), "n")) is int
+    assert validate.real(np.float32(0.5), "x") == 0.5
+    with raises(ValueError, "in (0, 1]"):
+        validate.real(0.0, "threshold", low=0.0, high=1.0, open_low=True)
+
+
+def test_array_names_the_argument_and_the_shape():
+    with raises(ValueError, "tool_xyz must have shape (3,)"):
+        validate.array([1.0, 2.0], "tool_xyz", (3,))
+    assert validate.array(np.zeros((2, 5, 3, 3)), "R", (..., 3, 3)).shape == (2, 5, 3, 3)
+    with raises(ValueError, "R must have shape (..., 3, 3)"):
+        validate.array(np.zeros((3, 4)), "R", (..., 3, 3))
+
+
+def test_keys_rejects_unknown_keys_and_non_dicts():
+    with raises(ValueError, "tool_xzy"):
+        validate.keys({"tool_xzy": 1}, "options", ("tool_xyz", "bowl_xy"))
+    with raises(validate.ArgumentTypeError, "options"):
+        validate.keys("x", "options", ("tool_xyz",))
+
+
+# ---------------------------------------------------------------- rotations
+
+
+def test_huge_rotation_vector_raises_instead_of_a_nan_matrix():
+    with raises(ValueError, "rotvec"):
+        rot.rotvec_to_matrix([1e200, 0, 0])
+
+
+@FAST
+@given(st.floats(min_value=1e6 * 1.001, max_value=1e300))
+def test_rotation_angles_beyond_the_bound_raise(angle):
+    for func in (rot.rot_x, rot.rot_y, rot.rot_z):
+        with raises(ValueError, "angle"):
+            func(angle)
+    with raises(ValueError, "rotvec"):
+        rot.rotvec_to_matrix([0.0, -angle, 0.0])
+    with raises(ValueError, "rpy"):
+        rot.rpy_to_matrix([angle, 0.0, 0.0])
+
+
+@FAST
+@given(st.floats(min_value=1e151, max_value=1e300), st.integers(0, 5))
+def test_huge_sixd_entries_raise_instead_of_a_non_rotation(big, k):
+    d = np.array([1.0, 0, 0, 0, 1, 0])
+    d[k] = big
+    with raises(ValueError, "sixd"):
+        rot.sixd_to_matrix(d)
+
+
+@FAST
+@given(st.floats(-1e150, 1e150).filter(lambda x: abs(x) > 1e-3))
+def test_sixd_within_the_bound_is_a_rotation(scale):
+    R = rot.sixd_to_matrix([scale, 0.5 * scale, 0, 0, 1, 0])
+    rot.as_rotation_matrix(R)  # raises if not a rotation
+
+
+@FAST
+@given(st.floats(-1e3, 1e3), st.integers(0, 2))
+def test_nearest_rotation_of_a_rank_one_matrix_raises(x, k):
+    M = np.zeros((3, 3))
+    M[k] = x  # rank ≤ 1
+    with raises(ValueError, "M has rank"):
+        rot.nearest_rotation(M)
+
+
+@FAST
+@given(not_numbers)
+def test_angles_must_be_numbers(value):
+    for func in (rot.rot_x, rot.rot_y, rot.rot_z):
+        with raises(validate.ArgumentTypeError, "angle"):
+            func(value)
+
+
+def test_rot_x_rejects_a_numeric_string():
+    with raises(validate.ArgumentTypeError, "angle"):
+        rot.rot_x("0.5")
+
+
+def test_shape_mismatches_name_both_arguments():
+    with raises(ValueError, "angle (shape (3,))"):
+        rot.axis_angle_to_matrix(np.tile([0.0, 0.0, 1.0], (2, 1)), [1.0, 2.0, 3.0])
+    with raises(ValueError, "R1 (shape (2, 3, 3)) and R2 (shape (3, 3, 3))"):
+        rot.geodesic_angle(np.stack([np.eye(3)] * 2), np.stack([np.eye(3)] * 3))
