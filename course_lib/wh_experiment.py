@@ -31,9 +31,21 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from course_lib import blobs, nets, rotations, servo
+from course_lib import blobs, nets, rotations, seeding, servo
 from course_lib.cells import wh
 from course_lib.cells.wh import IMAGE, RANGE, WHCell, WHCellConfig
+
+# The experiment's random streams (course_lib.seeding): each draw has its own, so changing one
+# count (samples, starts) leaves every other draw as it was.
+STREAMS = {
+    "samples": 1,  # training motions
+    "test samples": 2,  # held-out motions
+    "starts": 3,  # servo starts
+    "weights": 4,  # initial weights of the MLP
+    "sample noise": 5,  # sensor noise while the samples are collected
+    "servo noise": 6,  # sensor noise from then on
+    "tracking": 7,  # commands of the tracking check
+}
 
 
 @dataclass(frozen=True)
@@ -541,21 +553,24 @@ def run_experiment(
             print(f"   {msg}", file=sys.stderr)
 
     t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    cell = WHCell(cell_config or WHCellConfig(), seed=seed + 1)
+    streams = seeding.Streams(seed, STREAMS)
+    cell = WHCell(cell_config or WHCellConfig(), seed=streams.int_seed("sample noise"))
     noisy_cfg = cell.config
     figures: dict = {}
     arrays: dict = {}
 
     say(f"collecting {config.samples} + {config.test_samples} samples")
-    M = sample_motions(config, config.samples + config.test_samples, rng)
+    M = np.r_[
+        sample_motions(config, config.samples, streams.rng("samples")),
+        sample_motions(config, config.test_samples, streams.rng("test samples")),
+    ]
     with tqdm(total=len(M), desc="samples", disable=not progress, file=sys.stderr) as bar:
         S, valid = collect(cell, M, bar.update)
-    M, S = M[valid], S[valid]
-    S_train, M_train = S[: config.samples], M[: config.samples]
-    S_test, M_test = S[config.samples :], M[config.samples :]
+    train_rows = np.arange(len(M)) < config.samples
+    S_train, M_train = S[valid & train_rows], M[valid & train_rows]
+    S_test, M_test = S[valid & ~train_rows], M[valid & ~train_rows]
     say(f"training 12×{config.hidden}×6 by CG, {config.iterations} iterations")
-    net, history, norm = train(S_train, M_train, config, seed)
+    net, history, norm = train(S_train, M_train, config, streams.int_seed("weights"))
     linear = LinearMapping.fit(S_train, M_train, norm)
     figures.update(
         train_samples=int(len(S_train)),
@@ -567,11 +582,12 @@ def run_experiment(
     )
     arrays.update(history=history, **{f"net_{k}": v for k, v in net.arrays().items()})
 
+    cell.rng = streams.rng("servo noise")
     cell.place(cell.reference)
     s_ref_single = cell.sense()  # one noisy look at the reference
     s_ref = goal_pattern(cell, config.goal_readings)  # S_ref as the servo uses it
     figures["network_offset_at_reference"] = motion_deg_mm(net(s_ref)).round(4).tolist()
-    starts = sample_motions(config, config.starts, rng)
+    starts = sample_motions(config, config.starts, streams.rng("starts"))
     s_scale = norm.s_std
 
     def runs_of(name: str, make_run: Callable[[np.ndarray], Run]) -> list[Run]:
@@ -704,7 +720,7 @@ def run_experiment(
     figures["fault_demos"] = {
         k: {kk: vv for kk, vv in v.items() if kk != "image_error"} for k, v in faults.items()
     }
-    figures["tracking_error_mm"] = tracking_error(cell, config, rng)
+    figures["tracking_error_mm"] = tracking_error(cell, config, streams.rng("tracking"))
     figures["seconds"] = round(time.perf_counter() - t0, 1)
     cell.close()
     return figures, arrays
