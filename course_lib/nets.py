@@ -17,6 +17,8 @@ import torch
 from scipy.optimize import minimize
 from torch import nn
 
+from course_lib import validate
+
 ACTIVATIONS: dict[str, Callable[[], nn.Module]] = {
     "sigmoid": nn.Sigmoid,
     "tanh": nn.Tanh,
@@ -31,11 +33,14 @@ def mlp(
     seed: int | None = None,
 ) -> nn.Sequential:
     """An MLP with layer sizes ``sizes`` (e.g. ``[12, 100, 6]``), float64, seeded init."""
-    if len(sizes) < 2 or any(int(s) < 1 for s in sizes):
-        raise ValueError(f"sizes must be ≥ 2 positive layer widths, got {list(sizes)}")
-    if hidden not in ACTIVATIONS or (output is not None and output not in ACTIVATIONS):
-        raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)} or None for output")
-    gen = torch.Generator().manual_seed(0 if seed is None else int(seed))
+    sizes = validate.counts(sizes, "sizes", low=1)
+    if len(sizes) < 2:
+        raise ValueError(f"sizes must list ≥ 2 layer widths (input and output), got {list(sizes)}")
+    validate.choice(hidden, "hidden", sorted(ACTIVATIONS))
+    if output is not None:
+        validate.choice(output, "output", sorted(ACTIVATIONS))
+    seed = 0 if seed is None else validate.count(seed, "seed")
+    gen = torch.Generator().manual_seed(seed)
     layers: list[nn.Module] = []
     for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
         lin = nn.Linear(int(a), int(b), dtype=torch.float64)
@@ -51,12 +56,32 @@ def mlp(
     return nn.Sequential(*layers)
 
 
-def as_tensor(x: np.ndarray | torch.Tensor, name: str = "input") -> torch.Tensor:
-    """float64 tensor; rejects non-finite values with a clear error."""
-    t = torch.as_tensor(np.asarray(x, dtype=np.float64))
-    if not torch.isfinite(t).all():
-        raise ValueError(f"{name} contains non-finite values")
-    return t
+def as_tensor(
+    x: np.ndarray | torch.Tensor, name: str = "input", shape: tuple | None = None
+) -> torch.Tensor:
+    """float64 tensor of finite real numbers, of ``shape`` if given (``validate.array``)."""
+    if isinstance(x, torch.Tensor):
+        x = x.detach().cpu().numpy()
+    return torch.as_tensor(validate.array(x, name, shape))
+
+
+def _widths(model: nn.Module) -> tuple[int | None, int | None]:
+    """(inputs, outputs) of a model whose first and last layers are ``nn.Linear``, else None."""
+    linear = [m for m in model.modules() if isinstance(m, nn.Linear)]
+    return (linear[0].in_features, linear[-1].out_features) if linear else (None, None)
+
+
+def _data(model: nn.Module, x, y) -> tuple[torch.Tensor, torch.Tensor]:
+    """x (n, inputs) and y (n, outputs) as tensors; ValueError naming the mismatch.
+
+    A target of shape (n,) against an (n, 1) output would broadcast to (n, n) and train on
+    the wrong loss, so y must match the model's output exactly."""
+    n_in, n_out = _widths(model)
+    xt = as_tensor(x, "x", (None, n_in))
+    yt = as_tensor(y, "y", (None, n_out))
+    if xt.shape[0] != yt.shape[0]:
+        raise ValueError(f"x has {xt.shape[0]} rows but y has {yt.shape[0]}")
+    return xt, yt
 
 
 @dataclass(frozen=True)
@@ -69,10 +94,16 @@ class RpropConfig:
     step_sizes: tuple[float, float] = (1e-6, 50.0)  # Δmin, Δmax
 
     def __post_init__(self) -> None:
-        if self.epochs < 0:
-            raise ValueError(f"epochs must be ≥ 0, got {self.epochs}")
-        if self.lr <= 0:
-            raise ValueError(f"lr (initial step Δ0) must be > 0, got {self.lr}")
+        validate.count(self.epochs, "epochs")
+        validate.positive(self.lr, "lr (initial step Δ0)")
+        minus, plus = validate.reals(self.etas, "etas", 2, low=0.0, open_low=True)
+        if not minus < 1.0 < plus:
+            raise ValueError(f"etas must be (η−, η+) with 0 < η− < 1 < η+, got {self.etas}")
+        low, high = validate.reals(self.step_sizes, "step_sizes", 2, low=0.0, open_low=True)
+        if not low <= high:
+            raise ValueError(
+                f"step_sizes must be (Δmin, Δmax) with Δmin ≤ Δmax, got {self.step_sizes}"
+            )
 
 
 def train_rprop(
@@ -83,24 +114,34 @@ def train_rprop(
     loss: str = "mse",
     weight: np.ndarray | torch.Tensor | None = None,
 ) -> np.ndarray:
-    """Full-batch Rprop on (x, y); returns the loss before each epoch (length ``epochs``)."""
-    xt, yt = as_tensor(x, "x"), as_tensor(y, "y")
-    if xt.shape[0] != yt.shape[0]:
-        raise ValueError(f"x has {xt.shape[0]} rows but y has {yt.shape[0]}")
+    """Full-batch Rprop on (x, y); returns the loss before each epoch (length ``epochs``).
+
+    x is (n, inputs), y (n, outputs) exactly; ``weight`` (per pattern or per entry) must
+    broadcast to y's shape."""
+    if not isinstance(config, RpropConfig):
+        raise validate.ArgumentTypeError(f"config must be an RpropConfig, got {config!r}")
+    validate.choice(loss, "loss", ["mse", "bce"])
+    xt, yt = _data(model, x, y)
+    if loss == "bce" and not bool(((yt >= 0) & (yt <= 1)).all()):
+        raise ValueError("y must lie in [0, 1] for loss='bce'")
     wt = None if weight is None else as_tensor(weight, "weight")
+    if wt is not None and np.broadcast_shapes(wt.shape, yt.shape) != tuple(yt.shape):
+        raise ValueError(f"weight (shape {tuple(wt.shape)}) must broadcast to y {tuple(yt.shape)}")
     opt = torch.optim.Rprop(model.parameters(), config.lr, config.etas, config.step_sizes)
     history = np.empty(config.epochs)
     for epoch in range(config.epochs):
         opt.zero_grad()
         out = model(xt)
+        if epoch == 0 and out.shape != yt.shape:
+            raise ValueError(
+                f"y has shape {tuple(yt.shape)} but the model outputs {tuple(out.shape)}"
+            )
         if loss == "mse":
             err = (out - yt) ** 2
-        elif loss == "bce":
+        else:
             err = nn.functional.binary_cross_entropy(
                 out.clamp(1e-7, 1 - 1e-7), yt, reduction="none"
             )
-        else:
-            raise ValueError(f"loss must be 'mse' or 'bce', got {loss!r}")
         value = (err * wt).mean() if wt is not None else err.mean()
         value.backward()
         opt.step()
@@ -115,8 +156,19 @@ def train_cg(
     iterations: int = 280,
     callback: Callable[[int, float], None] | None = None,
 ) -> np.ndarray:
-    """Conjugate gradient (SciPy) on the mean squared error; returns the loss per iteration."""
-    xt, yt = as_tensor(x, "x"), as_tensor(y, "y")
+    """Conjugate gradient (SciPy) on the mean squared error; returns the loss per iteration.
+
+    x is (n, inputs), y (n, outputs) exactly, as for :func:`train_rprop`."""
+    iterations = validate.count(iterations, "iterations")
+    if callback is not None:
+        validate.function(callback, "callback", "(iteration, loss) -> None")
+    xt, yt = _data(model, x, y)
+    with torch.no_grad():
+        out_shape = tuple(model(xt[:1]).shape)
+    if out_shape[1:] != tuple(yt.shape[1:]):
+        raise ValueError(
+            f"y has {tuple(yt.shape)[1:]} per row but the model outputs {out_shape[1:]}"
+        )
     params = list(model.parameters())
     history: list[float] = []
 
@@ -142,13 +194,14 @@ def train_cg(
         jac=True,
         method="CG",
         callback=record,
-        options={"maxiter": int(iterations), "gtol": 1e-12},
+        options={"maxiter": iterations, "gtol": 1e-12},
     )
     torch.nn.utils.vector_to_parameters(torch.as_tensor(result.x), params)
     return np.asarray(history)
 
 
 def predict(model: nn.Module, x: np.ndarray) -> np.ndarray:
-    """Forward pass on numpy input (no gradient), numpy output."""
+    """Forward pass on numpy input (n, inputs) (no gradient), numpy output."""
+    xt = as_tensor(x, "x", (None, _widths(model)[0]))
     with torch.no_grad():
-        return model(as_tensor(x)).numpy()
+        return model(xt).numpy()

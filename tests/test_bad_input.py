@@ -149,3 +149,70 @@ def test_shape_mismatches_name_both_arguments():
         rot.axis_angle_to_matrix(np.tile([0.0, 0.0, 1.0], (2, 1)), [1.0, 2.0, 3.0])
     with raises(ValueError, "R1 (shape (2, 3, 3)) and R2 (shape (3, 3, 3))"):
         rot.geodesic_angle(np.stack([np.eye(3)] * 2), np.stack([np.eye(3)] * 3))
+
+
+# ---------------------------------------------------------------- nets
+
+
+def _net():
+    from course_lib import nets
+
+    return nets, nets.mlp([1, 4, 1], seed=0), np.linspace(0, 1, 12)[:, None]
+
+
+@pytest.mark.parametrize("train", ["rprop", "cg"])
+@pytest.mark.parametrize("shape", [(12,), (12, 3), (12, 1, 1)])
+def test_targets_must_match_the_output_shape(train, shape):
+    nets, model, x = _net()
+    y = np.zeros(shape)
+    fit = nets.train_rprop if train == "rprop" else nets.train_cg
+    with raises(ValueError, "y must have shape (n, 1)"):
+        fit(model, x, y)
+
+
+@pytest.mark.parametrize("train", ["rprop", "cg"])
+def test_inputs_must_match_the_model(train):
+    nets, model, x = _net()
+    fit = nets.train_rprop if train == "rprop" else nets.train_cg
+    with raises(ValueError, "x must have shape (n, 1)"):
+        fit(model, np.hstack([x, x]), x**2)
+    with raises(ValueError, "x must have shape (n, 1)"):
+        nets.predict(model, np.zeros((3, 2)))
+
+
+@FAST
+@given(st.one_of(non_integral, st.booleans(), st.text(max_size=2), st.none()))
+def test_mlp_sizes_must_be_integers(width):
+    from course_lib import nets
+
+    with raises(validate.ArgumentTypeError, "sizes[1]"):
+        nets.mlp([3, width, 1])
+
+
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("epochs", math.nan),
+        ("epochs", 2.5),
+        ("epochs", -1),
+        ("lr", math.nan),
+        ("lr", 0.0),
+        ("etas", (2, 0.5)),
+        ("etas", (0.5,)),
+        ("step_sizes", (1.0, 0.1)),
+        ("step_sizes", (math.nan, 1.0)),
+    ],
+)
+def test_rprop_config_fields(field, value):
+    from course_lib import nets
+
+    with raises(ValueError, field):
+        nets.RpropConfig(**{field: value})
+
+
+def test_unknown_loss_and_bad_weight_raise_before_training():
+    nets, model, x = _net()
+    with raises(ValueError, "loss"):
+        nets.train_rprop(model, x, x, nets.RpropConfig(epochs=0), loss="mae")
+    with raises(ValueError, "weight"):
+        nets.train_rprop(model, x, x, weight=np.ones(5))
