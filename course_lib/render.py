@@ -15,6 +15,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 
+from course_lib import validate  # noqa: E402
+
 
 class RenderingUnavailable(RuntimeError):
     """No headless OpenGL backend could be started."""
@@ -49,6 +51,16 @@ class Camera:
             and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0
         ):
             raise ValueError(f"model has no camera named {camera!r}")
+        width, height = (
+            validate.count(width, "width", low=1),
+            validate.count(height, "height", low=1),
+        )
+        buffer = (int(model.vis.global_.offwidth), int(model.vis.global_.offheight))
+        if width > buffer[0] or height > buffer[1]:
+            raise ValueError(
+                f"width × height {width} × {height} exceeds the model's offscreen framebuffer "
+                f"{buffer[0]} × {buffer[1]} (<global offwidth offheight> in its XML)"
+            )
         try:
             self.renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as exc:  # the backend's own error types vary

@@ -216,3 +216,163 @@ def test_unknown_loss_and_bad_weight_raise_before_training():
         nets.train_rprop(model, x, x, nets.RpropConfig(epochs=0), loss="mae")
     with raises(ValueError, "weight"):
         nets.train_rprop(model, x, x, weight=np.ones(5))
+
+
+# ---------------------------------------------------------------- cell configs
+
+
+@pytest.mark.parametrize(
+    "field,value,exc",
+    [
+        ("area_size", (math.nan, 0.2, 0.2), ValueError),
+        ("area_size", (0.35, 0.2, math.nan), ValueError),  # blamed start_height before
+        ("area_centre", (math.nan, 0.45), ValueError),
+        ("area_centre", (5.0, 5.0), ValueError),  # out of the arm's reach
+        ("bowl_positions", (math.nan,), ValueError),
+        ("bowl_positions", (), ValueError),
+        ("speed", math.inf, ValueError),
+        ("speed", "0.05", validate.ArgumentTypeError),
+        ("hand_camera", (80.5, 60), validate.ArgumentTypeError),
+        ("table_camera", (True, 60), validate.ArgumentTypeError),
+        ("grasp_height", -0.01, ValueError),
+        ("finger_open", math.nan, ValueError),
+    ],
+)
+def test_jaco_config_names_the_field(field, value, exc):
+    from course_lib.cells.jaco import JacoConfig
+
+    with raises(exc, field):
+        JacoConfig(**{field: value})
+
+
+@FAST
+@given(st.floats(0.66, 1e6), st.floats(0, 2 * math.pi))
+def test_jaco_config_refuses_areas_beyond_the_reach(distance, angle):
+    from course_lib.cells.jaco import JacoConfig
+
+    centre = (distance * math.cos(angle), distance * math.sin(angle))
+    with raises(ValueError, "out of its 0.65 m reach"):
+        JacoConfig(area_centre=centre)
+
+
+@pytest.mark.parametrize(
+    "field,value,exc",
+    [
+        ("width", 2.9, validate.ArgumentTypeError),
+        ("width", "160", validate.ArgumentTypeError),
+        ("width", 0, ValueError),
+        ("settle_steps", True, validate.ArgumentTypeError),
+        ("ik_damping", math.inf, ValueError),
+        ("ik_tol", math.nan, ValueError),
+        ("standoff_mm", math.nan, ValueError),
+        ("blob_threshold", 255.0, ValueError),
+        ("noise", None, validate.ArgumentTypeError),
+        ("antialias", "yes", validate.ArgumentTypeError),
+    ],
+)
+def test_wh_cell_config_names_the_field(field, value, exc):
+    from course_lib.cells.wh import WHCellConfig
+
+    with raises(exc, field):
+        WHCellConfig(**{field: value})
+
+
+@pytest.mark.parametrize("field", ["image_px", "range_mm", "range_quantum_mm"])
+def test_noise_model_fields_must_be_finite(field):
+    from course_lib.cells.wh import NoiseModel
+
+    with raises(ValueError, field):
+        NoiseModel(**{field: math.nan})
+
+
+def test_camera_names_the_size_not_the_gl_backend():
+    import mujoco
+
+    from course_lib import paths
+    from course_lib.render import Camera
+
+    model = mujoco.MjModel.from_xml_path(str(paths.SIMS / "wh_cell.xml"))
+    with raises(validate.ArgumentTypeError, "width"):
+        Camera(model, "cam_left", 2.9, 120)
+    with raises(validate.ArgumentTypeError, "width"):
+        Camera(model, "cam_left", "160", 120)
+    with raises(ValueError, "exceeds the model's offscreen framebuffer 640 × 480"):
+        Camera(model, "cam_left", 641, 120)
+
+
+def test_an_unreachable_start_pose_names_tool_xyz():
+    from course_lib.cells.jaco import JacoCell, JacoConfig
+
+    with JacoCell(JacoConfig(area_size=(0.35, 0.20, 0.60)), render_table=False) as cell:
+        with raises(ValueError, "out of the arm's reach"):
+            cell.reset(tool_xyz=(0.2, 0.1, 0.6))
+        cell.reset(tool_xyz=(0.2, 0.1, 0.25))  # reachable: no error
+
+
+# ---------------------------------------------------------------- the Gymnasium environment
+
+
+def test_predictor_cost_fields():
+    from course_lib.cells.jaco_env import PredictorCost
+
+    for kw, name in [
+        ({"step_cost": math.inf}, "step_cost"),
+        ({"threshold": math.nan}, "threshold"),
+        ({"heights": (0.08, math.nan)}, "heights"),
+        ({"success": 0.5}, "success"),
+    ]:
+        with raises(ValueError, name):
+            PredictorCost(**kw)
+
+
+@FAST
+@given(st.one_of(non_finite, non_integral, st.booleans(), st.integers(max_value=0)))
+def test_env_max_steps_must_be_a_positive_integer(value):
+    from course_lib.cells.jaco_env import JacoGraspEnv
+
+    with raises(ValueError, "max_steps"):
+        JacoGraspEnv(max_steps=value)
+
+
+@pytest.mark.parametrize("mode", ["human", "rgb_array_list", "ansi"])
+def test_env_refuses_render_modes_it_lacks_also_through_gym_make(mode):
+    import gymnasium as gym
+
+    from course_lib.cells.jaco_env import JacoGraspEnv
+
+    with raises(ValueError, "render_mode"):
+        JacoGraspEnv(render_mode=mode)
+    with raises(ValueError, "render_mode"):
+        gym.make("course_lib/JacoGrasp-v0", render_mode=mode)
+
+
+@pytest.fixture(scope="module")
+def env():
+    from course_lib.cells.jaco_env import JacoGraspEnv
+
+    e = JacoGraspEnv(cost=lambda obs: 0.01)  # a cost that forgets the goal flag
+    yield e
+    e.close()
+
+
+@FAST
+@given(st.text(min_size=1, max_size=8).filter(lambda k: k not in ("tool_xyz", "bowl_xy")))
+def test_reset_refuses_unknown_option_keys(env, key):
+    with raises(ValueError, repr(key)):
+        env.reset(options={key: (0.0, 0.0, 0.1)})
+
+
+def test_reset_refuses_a_misspelt_key_and_a_non_dict(env):
+    with raises(ValueError, "tool_xzy"):
+        env.reset(options={"tool_xzy": (0.0, 0.0, 0.1)})
+    with raises(validate.ArgumentTypeError, "options"):
+        env.reset(options="x")
+
+
+def test_step_refuses_bools_and_a_cost_without_a_goal_flag(env):
+    env.reset(seed=0)
+    for action in (True, np.bool_(False), 1.0, 27):
+        with raises(ValueError, "action"):
+            env.step(action)
+    with raises(ValueError, "cost must return a pair (cost, goal)"):
+        env.step(13)

@@ -35,13 +35,18 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from course_lib import colour, paths
+from course_lib import colour, paths, validate
 from course_lib.render import Camera
 
 SCENE = paths.SIMS / "jaco_scene.xml"
 N_ARM = 6  # arm joints; the three finger joints follow
 ARM_LINK_GROUP = 1  # geom group of the arm's links (drawn by every camera but the hand's)
 HIDDEN_GROUP = 3  # geom group of the bowl's collision shapes (drawn as one mesh instead)
+# m, horizontal distance from the base axis the area may extend to: with the hand pointing down
+# the IK reaches every point within 0.65 m at heights 0.05-0.25 m to 1 µm (0.70 m at 0.25 m
+# leaves 9.5 mm); poses are checked exactly at reset (REACH_TOL)
+MAX_REACH = 0.65
+REACH_TOL = 1e-3  # m of IK position error above which a start pose counts as out of reach
 
 
 def kinova_dir() -> Path:
@@ -91,38 +96,60 @@ class JacoConfig:
             "lift_height hold_time success_lift finger_torque hand_camera_fovy"
         )
         for name in positive.split():
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
-        if len(self.area_size) != 3 or min(self.area_size) <= 0:
-            raise ValueError(f"area_size must be three positive lengths, got {self.area_size!r}")
-        if not 0 <= self.travel_margin <= 0.1:
-            raise ValueError(f"travel_margin must be in [0, 0.1] m, got {self.travel_margin!r}")
-        if not 0 < self.area_floor < 0.3:
-            raise ValueError(f"area_floor must be in (0, 0.3) m, got {self.area_floor!r}")
+            validate.positive(getattr(self, name), name)
+        validate.reals(self.area_size, "area_size", 3, low=0.0, open_low=True)
+        validate.reals(self.area_centre, "area_centre", 2)
+        validate.real(self.travel_margin, "travel_margin", low=0.0, high=0.1)
+        validate.real(
+            self.area_floor, "area_floor", low=0.0, high=0.3, open_low=True, open_high=True
+        )
         z_lo, z_hi = self.area_floor, self.area_floor + self.area_size[2]
-        if not z_lo <= self.start_height <= z_hi:
-            raise ValueError(f"start_height must lie in the area's z range [{z_lo}, {z_hi}]")
-        if not 0 < self.grasp_height <= self.start_height:
-            raise ValueError("grasp_height must be positive and not above start_height")
+        validate.real(self.start_height, "start_height", low=z_lo, high=z_hi)
+        validate.real(
+            self.grasp_height, "grasp_height", low=0.0, high=self.start_height, open_low=True
+        )
         if self.bowl_range > self.area_size[0] / 2:
             raise ValueError("bowl_range must not exceed half the area's long side")
-        if any(abs(x) > self.bowl_range for x in self.bowl_positions) or not self.bowl_positions:
+        if not isinstance(self.bowl_positions, tuple) or not self.bowl_positions:
             raise ValueError(
-                f"bowl_positions must lie within ±bowl_range, got {self.bowl_positions}"
+                f"bowl_positions must be a non-empty tuple, got {self.bowl_positions!r}"
             )
-        if not 15.0 < self.hand_camera_skew < 60.0:
-            raise ValueError(
-                f"hand_camera_skew must be in (15, 60) deg, got {self.hand_camera_skew}"
-            )
+        validate.reals(
+            self.bowl_positions,
+            "bowl_positions",
+            len(self.bowl_positions),
+            low=-self.bowl_range,
+            high=self.bowl_range,
+        )
+        validate.real(
+            self.hand_camera_skew,
+            "hand_camera_skew",
+            low=15.0,
+            high=60.0,
+            open_low=True,
+            open_high=True,
+        )
         for name in ("hand_camera", "table_camera"):
-            w, h = getattr(self, name)
+            w, h = validate.counts(getattr(self, name), name, 2, low=1)
             if not (8 <= w <= 640 and 8 <= h <= 480):
                 raise ValueError(f"{name} must be (width, height) within 8..640 × 8..480")
-        if not 0 <= self.finger_open < self.finger_closed <= 1.35:
-            raise ValueError("need 0 <= finger_open < finger_closed <= 1.35 rad")
+        validate.real(self.finger_open, "finger_open", low=0.0)
+        validate.real(
+            self.finger_closed, "finger_closed", low=self.finger_open, high=1.35, open_low=True
+        )
         steps = self.control_period / 0.002
         if abs(steps - round(steps)) > 1e-9:
             raise ValueError("control_period must be a multiple of the 2 ms physics step")
+        horizontal = np.hypot(
+            np.abs(self.area_centre[0]) + self.area_size[0] / 2 + self.travel_margin,
+            np.abs(self.area_centre[1]) + self.area_size[1] / 2,
+        )
+        if horizontal > MAX_REACH:
+            raise ValueError(
+                f"area_centre {self.area_centre} with area_size {self.area_size} puts the area's "
+                f"far corner {horizontal:.2f} m from the arm's base axis, out of its "
+                f"{MAX_REACH} m reach"
+            )
 
     @property
     def area_low(self) -> np.ndarray:
@@ -363,11 +390,24 @@ class JacoCell:
         """Hand orientation relative to the base link b_1: pointing down, fingers closing along
         the area's long side, at the area's centre (held fixed relative to θ0 from then on)."""
         target = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # gripsite axes in world
-        q = self._solve_ik(self._origin + [0, 0, self.config.start_height], _SEED, 200, target)
+        centre = self._origin + [0, 0, self.config.start_height]
+        q = self._solve_ik(centre, _SEED, 200, target)
+        self._check_reached(centre, q, f"the area's centre (area_centre {self.config.area_centre})")
         d = self._ik
         d.qpos[self._arm_q] = q
         mujoco.mj_kinematics(self.model, d)
         return d.xmat[self._b1].reshape(3, 3).T @ target
+
+    def _check_reached(self, world_xyz: np.ndarray, q: np.ndarray, what: str) -> None:
+        """ValueError unless joint angles ``q`` put the tool within REACH_TOL of ``world_xyz``."""
+        d = self._ik
+        d.qpos[self._arm_q] = q
+        mujoco.mj_kinematics(self.model, d)
+        error = float(np.linalg.norm(d.site_xpos[self._site] - world_xyz))
+        if not error <= REACH_TOL:
+            raise ValueError(
+                f"{what} is out of the arm's reach: the IK leaves {error * 1e3:.1f} mm of error"
+            )
 
     def _solve_ik(
         self,
@@ -471,6 +511,9 @@ class JacoCell:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         q = self._solve_ik(self._world(tool_xyz), _SEED, 200)
+        self._check_reached(
+            self._world(tool_xyz), q, f"tool_xyz {tuple(tool_xyz.round(4).tolist())}"
+        )
         d.qpos[self._arm_q] = q
         d.act[:N_ARM] = q
         d.qpos[self._finger_q] = cfg.finger_open

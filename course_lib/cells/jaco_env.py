@@ -24,10 +24,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from course_lib import validate
 from course_lib.cells.jaco import JacoCell, JacoConfig, Observation
 
 N_ACTIONS = 27
 STAY = 13
+RESET_OPTIONS = ("tool_xyz", "bowl_xy")  # the keys reset(options=...) understands
 
 
 def action_to_direction(index: int) -> np.ndarray:
@@ -69,10 +71,9 @@ class PredictorCost:
     heights: tuple[float, float] | None = None  # m: τ_z range where σ's verdict counts (ours)
 
     def __post_init__(self):
-        if not 0.0 < self.threshold <= 1.0:
-            raise ValueError(f"threshold must be in (0, 1], got {self.threshold}")
-        if not self.step_cost > 0:
-            raise ValueError(f"step_cost must be positive, got {self.step_cost}")
+        validate.function(self.success, "success", "hand point (2,) -> σ in [0, 1]")
+        validate.real(self.threshold, "threshold", low=0.0, high=1.0, open_low=True)
+        validate.positive(self.step_cost, "step_cost")
         check_heights(self.heights)
 
     def __call__(self, obs: Observation) -> tuple[float, bool]:
@@ -82,8 +83,11 @@ class PredictorCost:
 
 
 def check_heights(heights: tuple[float, float] | None) -> None:
-    """ValueError unless ``heights`` is None or (low, high) with 0 < low < high (m)."""
-    if heights is not None and not (len(heights) == 2 and 0.0 < heights[0] < heights[1]):
+    """ValueError unless ``heights`` is None or (low, high) with 0 < low < high (m), finite."""
+    if heights is None:
+        return
+    low, high = validate.reals(heights, "heights", 2, low=0.0, open_low=True)
+    if not low < high:
         raise ValueError(f"heights must be None or (low, high) with 0 < low < high, got {heights}")
 
 
@@ -105,14 +109,14 @@ class JacoGraspEnv(gym.Env):
         activation: float = 0.9,
         render_mode: str | None = None,
     ):
-        if cost is not None and not callable(cost):
-            raise ValueError(f"cost must be callable (observation -> (cost, goal)), got {cost!r}")
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be at least 1, got {max_steps}")
-        if not 0 < activation <= 1:
-            raise ValueError(f"activation must be in (0, 1], got {activation}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if cost is not None:
+            validate.function(cost, "cost", "observation -> (cost, goal)")
+        max_steps = validate.count(max_steps, "max_steps", low=1)
+        activation = validate.real(activation, "activation", low=0.0, high=1.0, open_low=True)
+        if render_mode is not None:
+            validate.choice(render_mode, "render_mode", self.metadata["render_modes"])
+        if config is not None and not isinstance(config, JacoConfig):
+            raise validate.ArgumentTypeError(f"config must be a JacoConfig, got {config!r}")
         self.cost = cost if cost is not None else PredictorCost()
         config = config if config is not None else JacoConfig()
         self.config, self.max_steps, self.activation = config, max_steps, activation
@@ -149,9 +153,9 @@ class JacoGraspEnv(gym.Env):
         """Start poses as LR §VI-C: tool uniform over the 35 × 20 cm area at 10 cm, the bowl at
         one of three positions 15 cm apart; starts where the bowl lies outside the SRC's
         activation area |ι^H| ≤ 0.9 (LR §IV-A) are drawn again. ``options`` may fix
-        ``tool_xyz`` and/or ``bowl_xy`` (area frame, m)."""
+        ``tool_xyz`` and/or ``bowl_xy`` (area frame, m); other keys are refused."""
+        options = validate.keys(options, "options", RESET_OPTIONS)
         super().reset(seed=seed)
-        options = options or {}
         for _ in range(200):
             obs = self.cell.reset(
                 tool_xyz=options.get("tool_xyz"), bowl_xy=options.get("bowl_xy"), rng=self.np_random
@@ -170,7 +174,7 @@ class JacoGraspEnv(gym.Env):
     def step(self, action):
         if self._obs is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        if not self.action_space.contains(action):
+        if isinstance(action, bool | np.bool_) or not self.action_space.contains(action):
             raise ValueError(f"action must be an integer in 0..26, got {action!r}")
         obs = self.cell.step(action_to_direction(int(action)))
         self._steps += 1
@@ -179,7 +183,10 @@ class JacoGraspEnv(gym.Env):
             state = self._state(self._obs)
             self._obs = None
             return state, -self.cost_of_failure(), True, False, self._info("lost")
-        cost, goal = self.cost(obs)
+        result = self.cost(obs)
+        if not (isinstance(result, tuple | list) and len(result) == 2):
+            raise ValueError(f"cost must return a pair (cost, goal), got {result!r}")
+        cost, goal = result
         cost = float(cost)
         if not np.isfinite(cost):
             raise ValueError(f"the cost function returned {cost}")
@@ -198,3 +205,11 @@ class JacoGraspEnv(gym.Env):
 
     def close(self):
         self.cell.close()
+
+
+def make(**kwargs) -> JacoGraspEnv:
+    """The entry point of ``gymnasium.make("course_lib/JacoGrasp-v0", ...)``.
+
+    A plain function, so that gymnasium does not wrap ``render_mode="human"`` (which this
+    environment lacks) in its pygame window: the environment refuses it with a ValueError."""
+    return JacoGraspEnv(**kwargs)

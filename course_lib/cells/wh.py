@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from course_lib import blobs, paths, rotations
+from course_lib import blobs, paths, rotations, validate
 from course_lib.render import Camera
 from course_lib.servo import SensorFault
 
@@ -94,10 +94,10 @@ class NoiseModel:
     range_quantum_mm: float = 1 / 48  # quantisation; Table II's Δd (0.125, 0.062, 0.041) fit it
 
     def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool | np.bool_):
+            raise validate.ArgumentTypeError(f"enabled must be True or False, got {self.enabled!r}")
         for name in ("image_px", "range_mm", "range_quantum_mm"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be finite and ≥ 0, got {value}")
+            validate.real(getattr(self, name), name, low=0.0)
 
 
 @dataclass(frozen=True)
@@ -118,15 +118,31 @@ class WHCellConfig:
 
     def __post_init__(self) -> None:
         for name in ("width", "height", "settle_steps", "ik_iterations"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be ≥ 1, got {getattr(self, name)}")
-        if not 0 < self.standoff_mm < self.range_max_mm:
-            raise ValueError(f"standoff_mm must be in (0, range_max_mm), got {self.standoff_mm}")
+            validate.count(getattr(self, name), name, low=1)
         for name in ("range_max_mm", "ik_damping", "ik_tol"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not 0 < self.blob_threshold < 255:
-            raise ValueError(f"blob_threshold must be in (0, 255), got {self.blob_threshold}")
+            validate.positive(getattr(self, name), name)
+        validate.real(
+            self.standoff_mm,
+            "standoff_mm (must be below range_max_mm)",
+            low=0.0,
+            high=self.range_max_mm,
+            open_low=True,
+            open_high=True,
+        )
+        validate.real(
+            self.blob_threshold,
+            "blob_threshold",
+            low=0.0,
+            high=255.0,
+            open_low=True,
+            open_high=True,
+        )
+        if not isinstance(self.antialias, bool | np.bool_):
+            raise validate.ArgumentTypeError(
+                f"antialias must be True or False, got {self.antialias!r}"
+            )
+        if not isinstance(self.noise, NoiseModel):
+            raise validate.ArgumentTypeError(f"noise must be a NoiseModel, got {self.noise!r}")
 
 
 @dataclass(frozen=True)
@@ -151,6 +167,8 @@ class WHCell:
     """The arm, the multisensory gripper and the ORU; see the module docstring."""
 
     def __init__(self, config: WHCellConfig = WHCellConfig(), seed: int | None = 0):
+        if not isinstance(config, WHCellConfig):
+            raise validate.ArgumentTypeError(f"config must be a WHCellConfig, got {config!r}")
         self.config = config
         self.model = mujoco.MjModel.from_xml_path(str(MODEL_PATH))
         self.data = mujoco.MjData(self.model)
