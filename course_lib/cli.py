@@ -15,23 +15,31 @@ def _reproduce(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(exc, file=sys.stderr)
         return 2
-    results = reproduce.run(args.target, seed=args.seed)
+    results = reproduce.run(
+        args.target, seed=args.seed, root=args.out, update_artifacts=args.update_artifacts
+    )
     if args.json:
         print(reproduce.dumps(results))
     return 0
 
 
 def _release(args: argparse.Namespace) -> int:
-    from course_lib import release
+    from course_lib import paths, release
 
-    if args.check:
-        bad = release.stale()
-        if bad:
-            print("stale (run `python -m course_lib release`):", *bad, sep="\n  ", file=sys.stderr)
-            return 1
-        print("notebooks/ is up to date with solutions/")
-        return 0
-    changed = release.release()
+    try:
+        if args.check:
+            bad = release.stale(args.solutions, args.notebooks)
+            if bad:
+                print(
+                    "stale (run `python -m course_lib release`):", *bad, sep="\n  ", file=sys.stderr
+                )
+                return 1
+            print("notebooks/ is up to date with solutions/")
+            return 0
+        changed = release.release(args.solutions, args.notebooks)
+    except (ValueError, paths.CheckoutNotFound) as exc:
+        print(f"release: {exc}", file=sys.stderr)
+        return 2
     for path in changed:
         print(f"wrote {path}")
     print(f"{len(changed)} file(s) changed")
@@ -57,11 +65,19 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("reproduce", help="run a paper protocol at full size and write reports/")
     p.add_argument("target", help="all, wh, lr, or a section name (see the README)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", action="store_true", help="print the headline figures as JSON")
+    p.add_argument("--out", help="folder of the report (default: ./reports)")
+    p.add_argument(
+        "--update-artifacts",
+        action="store_true",
+        help="overwrite the committed artifacts in course_lib/data that the chapters load"
+        " (default: write them to <out>/artifacts)",
+    )
     p.set_defaults(func=_reproduce)
 
     p = sub.add_parser("release", help="write notebooks/ from solutions/")
     p.add_argument("--check", action="store_true", help="exit 1 listing stale notebooks")
+    p.add_argument("--solutions", help="folder of the solution notebooks (default: the checkout's)")
+    p.add_argument("--notebooks", help="folder of the student notebooks (default: beside it)")
     p.set_defaults(func=_release)
 
     p = sub.add_parser("bench", help="measure the cells' and learners' speed")

@@ -5,14 +5,22 @@ A check never raises on a student's mistake. It prints one line per case and ret
 it passed and the library's reference (with a visible note) when it did not.
 
 Every chapter's checks are registered with :func:`exercise` so that the test suite can show each
-one failing on a deliberately wrong implementation and passing on the reference.
+one failing on a deliberately wrong implementation and passing on the reference, and so that the
+batch grader (:mod:`course_lib.batch_grade`) can read each exercise's last verdict
+(:data:`RESULTS`). With the environment variable ``COURSE_LIB_CASE_TIMEOUT`` set (seconds), a
+case that runs longer fails as timed out, and the check stops there.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import os
+import signal
+import threading
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -23,6 +31,12 @@ FAILED = "failed"
 NOT_IMPLEMENTED = "not implemented yet"
 
 _SYMBOL = {PASSED: "✔", FAILED: "✘", NOT_IMPLEMENTED: "…"}
+CASE_TIMEOUT_ENV = "COURSE_LIB_CASE_TIMEOUT"
+
+
+class CaseTimeout(BaseException):
+    """A case ran past the time limit (a BaseException: a student's ``except Exception`` in a
+    loop must not swallow it)."""
 
 
 @dataclass(frozen=True)
@@ -110,9 +124,45 @@ def equal(received: Any, expected: Any) -> bool:
         return False
 
 
+def case_timeout() -> float | None:
+    """Seconds a case may run (``COURSE_LIB_CASE_TIMEOUT``), or None for no limit."""
+    text = os.environ.get(CASE_TIMEOUT_ENV, "").strip()
+    if not text:
+        return None
+    try:
+        seconds = float(text)
+    except ValueError:
+        raise ValueError(f"{CASE_TIMEOUT_ENV}: expected seconds, got {text!r}") from None
+    if not seconds > 0:
+        raise ValueError(f"{CASE_TIMEOUT_ENV}: must be > 0, got {text!r}")
+    return seconds
+
+
+@contextmanager
+def time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`CaseTimeout` in the block after ``seconds`` (SIGALRM: main thread only)."""
+    if seconds is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(signum: int, frame: Any) -> None:
+        raise CaseTimeout(f"timed out after {seconds:g} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def _run_case(func: Callable, case: Case, compare: Callable[[Any, Any], bool]) -> CaseResult:
     try:
-        received = func(*case.args, **case.kwargs)
+        with time_limit(case_timeout()):
+            received = func(*case.args, **case.kwargs)
+    except CaseTimeout as exc:
+        return CaseResult(case, FAILED, message=str(exc))
     except NotImplementedError:
         return CaseResult(case, NOT_IMPLEMENTED, message="raises NotImplementedError")
     except Exception as exc:  # a student's bug must not crash the notebook
@@ -159,7 +209,7 @@ def check_function(
         for case in cases:
             cr = _run_case(func, case, compare)
             results.append(cr)
-            if cr.status == NOT_IMPLEMENTED:
+            if cr.status == NOT_IMPLEMENTED or cr.message.startswith("timed out"):
                 break
     result = CheckResult(name, results)
     if not quiet:
@@ -209,6 +259,8 @@ class Exercise:
 
 
 EXERCISES: dict[str, Exercise] = {}
+# the last verdict of each registered check in this process, by key ("01.check_matrix_to_rpy")
+RESULTS: dict[str, CheckResult] = {}
 
 
 def exercise(chapter: str, reference: Callable[[], Any], wrong: Sequence[Callable[[], Any]]):
@@ -219,9 +271,34 @@ def exercise(chapter: str, reference: Callable[[], Any], wrong: Sequence[Callabl
         if not wrong:
             raise ValueError(f"exercise {key}: give at least one wrong implementation")
         EXERCISES[key] = Exercise(chapter, check.__name__, check, reference, tuple(wrong))
-        return check
+
+        @functools.wraps(check)
+        def recorded(*args: Any, **kwargs: Any) -> CheckResult:
+            result = check(*args, **kwargs)
+            RESULTS[key] = result
+            return result
+
+        return recorded
 
     return decorate
+
+
+def verdicts() -> dict[str, dict]:
+    """:data:`RESULTS` as plain data: status, cases passed, and the first failing case."""
+    out = {}
+    for key, result in RESULTS.items():
+        bad = next((c for c in result.cases if c.status != PASSED), None)
+        where = ""
+        if bad is not None:
+            label = bad.case.label or f"case {result.cases.index(bad) + 1}"
+            where = f"{label}: {bad.message or 'received ' + _short(bad.received)}"
+        out[key] = {
+            "status": result.status,
+            "cases_passed": sum(c.status == PASSED for c in result.cases),
+            "cases": len(result.cases),
+            "failing_case": where,
+        }
+    return out
 
 
 def not_implemented(*args: Any, **kwargs: Any) -> Any:

@@ -24,13 +24,28 @@ def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str
 class Report:
     """Collects text, tables and figures of one section; :meth:`write` saves them.
 
-    Files: ``<root>/<section>.md`` and ``<root>/figures/<section>_<name>.png``.
+    Files: ``<root>/<section>.md`` and ``<root>/figures/<section>_<name>.png`` (``root``
+    defaults to ``./reports``). Artifacts a section regenerates (weights, results) go to
+    ``artifacts``, by default ``<root>/artifacts``, so that a run never overwrites the ones
+    committed in ``course_lib/data`` unless asked to (``reproduce --update-artifacts``).
     """
 
-    def __init__(self, section: str, title: str, root: Path | None = None):
+    def __init__(
+        self,
+        section: str,
+        title: str,
+        root: Path | None = None,
+        artifacts: Path | None = None,
+    ):
         self.section, self.title = section, title
-        self.root = Path(root) if root is not None else paths.REPORTS
+        self.root = paths.reports(root)
+        self.artifacts = Path(artifacts) if artifacts is not None else self.root / "artifacts"
         self.parts: list[str] = [f"# {title}\n"]
+
+    def artifact(self, name: str) -> Path:
+        """Where this run writes the artifact file ``name`` (its folder is created)."""
+        self.artifacts.mkdir(parents=True, exist_ok=True)
+        return self.artifacts / name
 
     def text(self, markdown: str) -> None:
         self.parts.append(markdown.strip() + "\n")

@@ -11,11 +11,10 @@ SOLUTION = '''def f(x):
     """Square."""
     ### BEGIN SOLUTION
     return x**2
-    ### END SOLUTION
-
-check = f(3)
+    ### END SOLUTION'''
+CHECK = '''r1 = ch09.check_square(f)
 ### BEGIN HIDDEN TESTS
-assert check == 9
+assert r1.passed
 ### END HIDDEN TESTS'''
 
 
@@ -23,7 +22,11 @@ def _nb(tmp_path):
     sol, stu = tmp_path / "solutions", tmp_path / "notebooks"
     sol.mkdir()
     nb = nbformat.v4.new_notebook()
-    nb.cells = [nbformat.v4.new_markdown_cell("# T"), nbformat.v4.new_code_cell(SOLUTION)]
+    nb.cells = [
+        nbformat.v4.new_markdown_cell("# T"),
+        nbformat.v4.new_code_cell(SOLUTION),
+        nbformat.v4.new_code_cell(CHECK),
+    ]
     nb.cells[1].outputs = [nbformat.v4.new_output("stream", text="x")]
     nb.cells[1].execution_count = 3
     nbformat.write(nb, sol / "01_t.ipynb")
@@ -31,10 +34,10 @@ def _nb(tmp_path):
 
 
 def test_regions_replaced_and_hidden_tests_removed():
-    out = release.strip_regions(SOLUTION, "code")
+    out = release.strip_regions(SOLUTION + "\n" + CHECK, "code")
     assert "    # YOUR CODE HERE\n    raise NotImplementedError()" in out
-    assert "return x**2" not in out and "assert check" not in out and "HIDDEN" not in out
-    assert out.startswith("def f(x):") and "check = f(3)" in out
+    assert "return x**2" not in out and "assert r1" not in out and "HIDDEN" not in out
+    assert out.startswith("def f(x):") and out.endswith("r1 = ch09.check_square(f)")
 
 
 def test_unbalanced_markers_raise():
@@ -53,6 +56,7 @@ def test_round_trip_and_stale_detection(tmp_path):
     assert student.cells[1].outputs == [] and student.cells[1].execution_count is None
     assert student.metadata.kernelspec.name == "python3"
     assert "raise NotImplementedError()" in student.cells[1].source
+    assert student.cells[2].source == "r1 = ch09.check_square(f)"
     # the solution was normalised in place, and releasing twice changes nothing
     assert nbformat.read(sol / "01_t.ipynb", as_version=4).cells[1].outputs == []
     assert release.release(sol, stu) == []
@@ -75,7 +79,7 @@ def test_release_check_command_is_clean():
 
 
 def test_committed_notebooks_carry_no_outputs():
-    files = sorted(paths.SOLUTIONS.glob("*.ipynb")) + sorted(paths.NOTEBOOKS.glob("*.ipynb"))
+    files = sorted(paths.solutions().glob("*.ipynb")) + sorted(paths.notebooks().glob("*.ipynb"))
     for path in files:
         nb = json.loads(path.read_text())
         assert nb["metadata"]["kernelspec"]["name"] == "python3", path
@@ -85,5 +89,5 @@ def test_committed_notebooks_carry_no_outputs():
 
 
 def test_every_solution_has_a_student_version():
-    sols = {p.name for p in paths.SOLUTIONS.glob("*.ipynb")}
-    assert sols == {p.name for p in paths.NOTEBOOKS.glob("*.ipynb")}
+    sols = {p.name for p in paths.solutions().glob("*.ipynb")}
+    assert sols == {p.name for p in paths.notebooks().glob("*.ipynb")}

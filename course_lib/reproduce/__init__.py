@@ -58,15 +58,20 @@ def resolve(name: str) -> list[str]:
     raise ValueError(f"unknown reproduce target {name!r}; choose from {', '.join(names())}")
 
 
-def run(name: str, seed: int = 0, as_json: bool = False, root=None) -> dict:
-    """Run a section or group, write its report, return {section: figures}."""
-    root = root or paths.REPORTS
+def run(
+    name: str, seed: int = 0, as_json: bool = False, root=None, update_artifacts: bool = False
+) -> dict:
+    """Run a section or group, write its report under ``root`` (default ``./reports``) and its
+    artifacts under ``root/artifacts``, or over the committed ones in ``course_lib/data`` with
+    ``update_artifacts``; return {section: figures}."""
+    root = paths.reports(root)
+    artifacts = paths.DATA if update_artifacts else root / "artifacts"
     results: dict[str, dict] = {}
     for section in resolve(name):
         module, title = SECTIONS[section]
         t0 = time.perf_counter()
         print(f"== reproduce {section}: {title}", file=sys.stderr)
-        report = Report(section, title, root)
+        report = Report(section, title, root, artifacts)
         figures = importlib.import_module(module).run(seed=seed, report=report)
         figures.setdefault("seconds", round(time.perf_counter() - t0, 1))
         report.text(f"Seed {seed}; {figures['seconds']} s on this machine.")

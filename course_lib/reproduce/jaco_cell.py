@@ -105,7 +105,8 @@ def run(seed: int, report: Report) -> dict:
         gm = grasp_map(
             cell, x, y, progress=lambda r: tqdm(r, desc="grasp map rows", file=sys.stderr)
         )
-        gm.save(MAP_FILE)
+        saved = report.artifact(MAP_FILE.name)
+        gm.save(saved)
         repeat = []
         for xy in [(-0.065, 0.0), (0.07, -0.01), (0.0, 0.0)]:  # identical runs must agree exactly
             lifts = []
@@ -126,8 +127,7 @@ def run(seed: int, report: Report) -> dict:
         f" tall), each from a fresh reset at {cfg.start_height * 100:g} cm: descend to"
         f" {cfg.grasp_height * 100:g} cm, close {cfg.close_time:g} s, lift"
         f" {cfg.lift_height * 100:g} cm, hold {cfg.hold_time:g} s; success = the bowl rose more"
-        f" than {cfg.success_lift * 100:g} cm. The map is saved as"
-        f" `course_lib/data/{MAP_FILE.name}`."
+        f" than {cfg.success_lift * 100:g} cm. The map is saved as `{saved}`."
     )
     report.figure(plot_map(gm), "success_map", "Grasp-success map of the Jaco cell (cf. LR Fig. 3)")
     report.table(

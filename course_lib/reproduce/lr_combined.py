@@ -20,6 +20,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -186,18 +187,24 @@ def scripted_short_range(cell: Any) -> ShortRange:
     return ShortRange(policy, predictor, "scripted stand-in (reads the true bowl position)")
 
 
-def learned_short_range() -> ShortRange | None:
-    """Chapter 06's committed SRC policy and success predictor, or None if not available."""
+def learned_short_range(root: Path | None = None) -> ShortRange | None:
+    """Chapter 06's SRC policy and success predictor, or None if not available: those in
+    ``root`` (written by this run's ``reproduce lr-src``) if both are there, else the committed
+    ones in ``course_lib/data``."""
     try:
         from course_lib import src
     except ImportError:
         return None
-    if not (src.POLICY_PATH.exists() and src.PREDICTOR_PATH.exists()):
+    policy, predictor = src.POLICY_PATH, src.PREDICTOR_PATH
+    if root is not None and (root / policy.name).exists() and (root / predictor.name).exists():
+        policy, predictor = root / policy.name, root / predictor.name
+    if not (policy.exists() and predictor.exists()):
         return None
-    controller = src.load_src()
-    names = f"{src.POLICY_PATH.name}, {src.PREDICTOR_PATH.name}"
-    files = {p.name: _sha256(p) for p in (src.POLICY_PATH, src.PREDICTOR_PATH)}
-    kind = f"learned (NFQ policy and predictor: {names})"
+    controller = src.load_src(policy, predictor)
+    files = {p.name: _sha256(p) for p in (policy, predictor)}
+    kind = f"learned (NFQ policy and predictor: {policy.name}, {predictor.name})"
+    if policy != src.POLICY_PATH:
+        kind += f" from {policy.parent}"
     return ShortRange(controller, controller.predictor, kind, files)
 
 
@@ -207,9 +214,10 @@ def _sha256(path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def short_range(cell: Any) -> ShortRange:
-    """The learned SRC when Chapter 06's artifacts exist, else the scripted stand-in."""
-    return learned_short_range() or scripted_short_range(cell)
+def short_range(cell: Any, root: Path | None = None) -> ShortRange:
+    """The learned SRC when Chapter 06's artifacts exist (see :func:`learned_short_range`),
+    else the scripted stand-in."""
+    return learned_short_range(root) or scripted_short_range(cell)
 
 
 def descent_time(cell: Any) -> float:
@@ -611,15 +619,23 @@ def run(seed: int, report) -> dict:
     protocol = Protocol()
     with JacoCell() as cell:
         model, pairs, lrc_res = train_and_evaluate_lrc(cell, protocol, seed=seed)
-        short = short_range(cell)
+        short = short_range(cell, report.artifacts)
         comb = combined_experiments(cell, model, short, protocol, seed)
     seconds = time.perf_counter() - t0
     figures = headline(lrc_res, comb, short, seconds)
 
     meta = {"seed": seed, "command": f"{COMMAND} --seed {seed}", "versions": versions()}
-    paths.DATA.mkdir(parents=True, exist_ok=True)
-    model.save(LRC_WEIGHTS, heldout_median_error_m=lrc_res["heldout_median_error_m"], **meta)
-    np.savez(LRC_PAIRS, table=pairs.table, tool=pairs.tool, metadata=json.dumps(meta))
+    model.save(
+        report.artifact(LRC_WEIGHTS.name),
+        heldout_median_error_m=lrc_res["heldout_median_error_m"],
+        **meta,
+    )
+    np.savez(
+        report.artifact(LRC_PAIRS.name),
+        table=pairs.table,
+        tool=pairs.tool,
+        metadata=json.dumps(meta),
+    )
     results = {
         "headline": figures,
         "paper": PAPER,
@@ -630,7 +646,7 @@ def run(seed: int, report) -> dict:
         "short_range_sha256": short.files,
         **meta,
     }
-    RESULTS.write_text(json.dumps(results, indent=1, default=float) + "\n")
+    report.artifact(RESULTS.name).write_text(json.dumps(results, indent=1, default=float) + "\n")
 
     report.text(
         "The long-range controller (LRC) maps the table camera's image of the bowl to a tool "

@@ -255,7 +255,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     predictor = pred["predictor"]
     cfg = pred["predictor"].config
     predictor.save(
-        src.PREDICTOR_PATH,
+        report.artifact(src.PREDICTOR_PATH.name),
         {
             **meta,
             "heldout_accuracy": pred["accuracy"],
@@ -263,7 +263,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
             "heights": _gate(p),
         },
     )
-    success.save_grasp_tests(TESTS_FILE, pred["train"], pred["held"], meta)
+    success.save_grasp_tests(report.artifact(TESTS_FILE.name), pred["train"], pred["held"], meta)
     t_pred = time.perf_counter()
 
     config = dataclasses.replace(p.nfq, seed=seed)
@@ -320,9 +320,9 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     meta_policy = {**meta, "policy": figures["src_policy"], "lr_selection_index": sel["best"]}
     meta_policy["nfq_config"] = nfq.config_dict(config)
     meta_policy["src_success_rate"] = figures["src_success_rate"]
-    nfq.save_policy(src.POLICY_PATH, q, meta_policy)
+    nfq.save_policy(report.artifact(src.POLICY_PATH.name), q, meta_policy)
     traj = [r for r in final.runs if r.success][:8]
-    RESULTS_FILE.write_text(
+    report.artifact(RESULTS_FILE.name).write_text(
         json.dumps(
             {
                 "figures": figures,
