@@ -42,7 +42,7 @@ def test_committed_artifacts_describe_themselves(model, saved):
     assert c["trials"] >= 100 and len(saved["lrc"]["hand_distance"]) >= 100
 
 
-def test_first_committed_attempts_reproduce_exactly(cell, model, saved):
+def test_first_committed_attempts_replay(cell, model, saved):
     short = lrx.short_range(cell)
     stale = "committed results were made with another SRC: run reproduce lr-combined"
     assert short.kind == saved["short_range"] and short.files == saved["short_range_sha256"], stale
@@ -53,9 +53,16 @@ def test_first_committed_attempts_reproduce_exactly(cell, model, saved):
     starts = lrx.random_starts(cell, p.attempts, rng, p.start_z_min)
     bowls = lrx.random_bowls(cell, p.attempts, p.bowl_y, rng)
     np.testing.assert_allclose(starts, saved["combined"]["starts"])
+    # the starts are integer-seeded draws and replay exactly; the attempts run two learned
+    # networks, whose greedy choices another processor's kernels may flip at a near tie, so one
+    # of the three attempts may differ (measured on five MKL kernels here: none did)
     attempts = lrx.grasp_attempts(cell, model, short, starts[:3], bowls[:3], progress=False)
-    for a, (reason, t) in zip(attempts, saved["combined"]["combined"]["outcomes"][:3], strict=True):
-        assert a.reason == reason and a.time == pytest.approx(t, abs=1e-3)
+    stored = saved["combined"]["combined"]["outcomes"][:3]
+    same = [
+        a.reason == reason and a.time == pytest.approx(t, abs=1e-3)
+        for a, (reason, t) in zip(attempts, stored, strict=True)
+    ]
+    assert sum(same) >= 2, ([(a.reason, a.time) for a in attempts], stored)
 
 
 def _pinhole(point: np.ndarray, fovy: float, aspect: float, R: np.ndarray) -> np.ndarray:

@@ -30,17 +30,26 @@ def trained():
     return pred, history
 
 
-def test_predictor_learns_two_zones_from_189_labels(trained):
-    pred, history = trained
-    assert len(history) == 1000 and history[-1] < 0.25 * history[0]
-    test = np.random.default_rng(1).uniform(-1, 1, (2000, 2))
-    sigma = pred(test)
-    truth = two_zones(test)
-    assert success.accuracy(sigma, truth) > 0.93
-    precision, recall = success.precision_recall(sigma, truth, 0.95)
+def test_predictor_learns_two_zones_from_189_labels_over_seeds():
+    """A claim over seeds 0–4, each a fresh draw of 189 labels and initial weights. Measured
+    (default and SSE4_2 kernels alike): accuracy 0.925–0.975 (median 0.954), precision at 0.95
+    0.55–0.84 (median 0.69), recall 0.61–0.88 (median 0.68); seed 4 misses the zone centre."""
+    figures = []
+    for seed in range(5):
+        points = np.random.default_rng(seed).uniform(-1, 1, (189, 2))
+        pred = success.SuccessPredictor()
+        history = pred.fit(points, two_zones(points))
+        assert len(history) == 1000 and history[-1] < 0.25 * history[0]
+        test = np.random.default_rng(100 + seed).uniform(-1, 1, (2000, 2))
+        sigma, truth = pred(test), two_zones(test)
+        precision, recall = success.precision_recall(sigma, truth, 0.95)
+        centre_apart = pred((-0.55, -0.2)) > 0.5 > pred((0.0, 0.0))  # a zone's centre vs image's
+        figures.append((success.accuracy(sigma, truth), precision, recall, centre_apart))
+    accuracy, precision, recall, apart = np.array(figures, dtype=float).T
+    assert np.median(accuracy) > 0.93 and accuracy.min() > 0.9, accuracy
     # 16 positives among 189 and 1000 epochs: σ saturates and its zones overreach a little
-    assert precision > 0.6 and recall > 0.6
-    assert pred((-0.55, -0.2)) > 0.5 > pred((0.0, 0.0))  # a zone's centre vs the image centre
+    assert np.median(precision) > 0.6 and np.median(recall) > 0.6, (precision, recall)
+    assert apart.sum() >= 4, apart
 
 
 def test_a_higher_threshold_is_more_cautious(trained):

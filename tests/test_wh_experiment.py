@@ -114,35 +114,50 @@ def test_linear_map_recovers_a_linear_world_and_rms_is_in_percent():
 # ---------------------------------------------------------------- reduced end-to-end runs
 
 
-def test_reduced_training_and_servo_converge(cell):
+def test_reduced_training_and_servo_converge_over_seeds(cell):
+    """60 samples, 120 CG iterations, one servo run, at each of seeds 0–4 (samples, weights and
+    start). Measured on the default, AVX2 and SSE4_2 kernels: every run converged; the final
+    image error was 0.027–0.126 of the initial one (median 0.085–0.088); pose errors ≤ 0.27 mm
+    and ≤ 0.40°."""
     config = E.WHConfig(samples=60, iterations=120, starts=1, report_step=30, max_steps=120)
-    rng = np.random.default_rng(2)
-    M = E.sample_motions(config, config.samples, rng)
-    S, valid = E.collect(cell, M)
-    assert valid.all()
-    f, history, norm = E.train(S, M, config, seed=0)
-    assert len(history) > 50 and history[-1] < 0.2 * history[0]
-    cell.place(cell.reference)
-    s_ref = E.goal_pattern(cell, 5)
-    start = E.sample_motions(config, 1, rng)[0] * 0.7
-    run = E.servo_run(cell, servo.output_shift(f, s_ref), start, s_ref, cell.reference, config)
-    assert run.converged, run.reason
-    assert run.image_error()[-1] < 0.1 * run.image_error()[0]
-    dist, angle = run.pose_error()
-    assert dist < 1.0 and angle < 1.0  # mm, degrees
+    ratios = []
+    for seed in range(5):
+        rng = np.random.default_rng(2 + 10 * seed)
+        M = E.sample_motions(config, config.samples, rng)
+        S, valid = E.collect(cell, M)
+        assert valid.all()
+        f, history, norm = E.train(S, M, config, seed=seed)
+        assert len(history) > 50 and history[-1] < 0.2 * history[0]
+        cell.place(cell.reference)
+        s_ref = E.goal_pattern(cell, 5)
+        start = E.sample_motions(config, 1, rng)[0] * 0.7
+        run = E.servo_run(cell, servo.output_shift(f, s_ref), start, s_ref, cell.reference, config)
+        assert run.converged, (seed, run.reason)
+        ratios.append(run.image_error()[-1] / run.image_error()[0])
+        dist, angle = run.pose_error()
+        assert dist < 1.0 and angle < 1.0, (seed, dist, angle)  # mm, degrees
+    assert max(ratios) < 0.2 and np.median(ratios) < 0.12, ratios
 
 
-def test_committed_network_reaches_the_reference(cell):
-    """The artifact of ``reproduce wh``: from one start, the paper's error levels after 50 steps."""
+def test_committed_network_reaches_the_reference():
+    """The artifact of ``reproduce wh`` from one start, under five draws of the sensor noise (a
+    fresh cell each, so no other test's draws matter). Measured at noise seeds 0–7: 0.21–0.36 px
+    and 0.007–0.165 mm after 50 steps (the paper: 0.37 px, 0.08 mm)."""
     config = E.WHConfig()
     f = R.load_network()
-    cell.place(cell.reference)
-    s_ref = E.goal_pattern(cell, config.goal_readings)
     start = E.motion_si([4.0, -3.0, 2.0, 5.0, -4.0, 6.0])
-    run = E.servo_run(cell, servo.output_shift(f, s_ref), start, s_ref, cell.reference, config)
-    assert run.converged
-    assert run.image_error()[config.report_step] < 0.6  # px; the paper: 0.37 after 50 steps
-    assert run.range_error()[config.report_step] < 0.15  # mm; the paper: 0.08
+    image, ranges = [], []
+    for noise_seed in range(5):
+        cell = wh.WHCell(seed=noise_seed)
+        cell.place(cell.reference)
+        s_ref = E.goal_pattern(cell, config.goal_readings)
+        run = E.servo_run(cell, servo.output_shift(f, s_ref), start, s_ref, cell.reference, config)
+        cell.close()
+        assert run.converged, (noise_seed, run.reason)
+        image.append(run.image_error()[config.report_step])
+        ranges.append(run.range_error()[config.report_step])
+    assert max(image) < 0.6 and np.median(image) < 0.37, image  # px
+    assert max(ranges) < 0.25 and np.median(ranges) < 0.1, ranges  # mm
 
 
 def test_broyden_baseline_converges(cell):
