@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from course_lib import nets
+from course_lib import artifacts, nets
 
 
 @dataclass(frozen=True)
@@ -179,8 +179,9 @@ class LongRangeController:
 
     @classmethod
     def load(cls, path: Path) -> LongRangeController:
-        with np.load(path, allow_pickle=False) as f:
-            meta = json.loads(str(f["metadata"]))
+        """An LRC written by :meth:`save`; ArtifactError naming the file for anything else."""
+        with artifacts.open_npz(path, "long-range controller", ["metadata", "history"]) as f:
+            meta = artifacts.metadata(f, ["config"])
             cfg = meta["config"]
             config = LRCConfig(
                 **{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}
@@ -189,7 +190,7 @@ class LongRangeController:
             params = list(model.parameters())
             with torch.no_grad():
                 for i, p in enumerate(params):
-                    p.copy_(torch.as_tensor(f[f"p{i}"]))
+                    p.copy_(torch.as_tensor(artifacts.array(f, f"p{i}", tuple(p.shape))))
             lrc = cls(model, config, f["history"])
         lrc.metadata = meta
         return lrc

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from course_lib import artifacts
 from course_lib.nets import RpropConfig, mlp
 
 CONTINUE, GOAL, FAILURE = 0, 1, 2  # what a transition's successor state s' is
@@ -523,17 +524,21 @@ def save_policy(path: str | Path, q: QFunction | MeanQ, metadata: dict | None = 
 
 
 def load_policy(path: str | Path) -> QFunction | MeanQ:
-    """Load a Q-function written by :func:`save_policy` (plain arrays, no pickle).
+    """Load a Q-function written by :func:`save_policy` (plain arrays, no pickle); an
+    ArtifactError names the file when it is not one (a predictor, NaN weights, a bad zip).
 
     The result's ``greedy`` is the policy; ``.metadata`` holds what was saved.
     """
-    with np.load(Path(path), allow_pickle=False) as f:
-        meta = json.loads(str(f["metadata"]))
+    with artifacts.open_npz(path, "Q-function policy", ["metadata", "actions", "low", "high"]) as f:
+        meta = artifacts.metadata(f, ["hidden", "output"])
         prefixes = [f"w{i}_" for i in range(meta["members"])] if "members" in meta else ["w_"]
         members = []
         for prefix in prefixes:
             q = QFunction(f["actions"], f["low"], f["high"], meta["hidden"], output=meta["output"])
-            q.load_weights({k[len(prefix) :]: f[k] for k in f.files if k.startswith(prefix)})
+            weights = {
+                k[len(prefix) :]: artifacts.array(f, k) for k in f.files if k.startswith(prefix)
+            }
+            q.load_weights(weights)
             members.append(q)
     q = MeanQ(members) if "members" in meta else members[0]
     q.metadata = meta

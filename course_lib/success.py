@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from course_lib import artifacts
 from course_lib.nets import RpropConfig, mlp, predict, train_rprop
 
 
@@ -125,15 +126,26 @@ class SuccessPredictor:
 
 
 def load_predictor(path: str | Path) -> SuccessPredictor:
-    """A predictor saved by :meth:`SuccessPredictor.save`; ``.metadata`` holds what was saved."""
+    """A predictor saved by :meth:`SuccessPredictor.save`; ``.metadata`` holds what was saved.
+
+    :class:`~course_lib.artifacts.ArtifactError` naming the file for anything else (a policy
+    file, a truncated file, NaN or missing weights)."""
     import torch
 
-    with np.load(Path(path), allow_pickle=False) as f:
-        meta = json.loads(str(f["metadata"]))
+    with artifacts.open_npz(path, "success predictor", ["metadata"]) as f:
+        meta = artifacts.metadata(f, ["config"])
+        if not isinstance(meta["config"], dict):
+            raise artifacts.ArtifactError(
+                f"its metadata's config is not a dict: {meta['config']!r}"
+            )
         pred = SuccessPredictor(SuccessConfig(**meta["config"]))
         for i, model in enumerate(pred.models):
             head = f"w{i}_"
-            state = {k[len(head) :]: torch.as_tensor(f[k]) for k in f.files if k.startswith(head)}
+            state = {
+                k[len(head) :]: torch.as_tensor(artifacts.array(f, k))
+                for k in f.files
+                if k.startswith(head)
+            }
             model.load_state_dict(state)
     pred.metadata = meta
     return pred
@@ -212,9 +224,11 @@ def save_grasp_tests(path: str | Path, train: GraspTests, held: GraspTests, meta
 
 def load_grasp_tests(path: str | Path) -> tuple[GraspTests, GraspTests, dict]:
     """(training tests, held-out tests, metadata) saved by :func:`save_grasp_tests`."""
-    with np.load(Path(path), allow_pickle=False) as f:
+    names = ("points", "success", "tool", "bowl", "lift")
+    keys = ["metadata", *(p + k for p in ("train_", "held_") for k in names)]
+    with artifacts.open_npz(path, "grasp-test set", keys) as f:
         train, held = GraspTests.from_arrays(f, "train_"), GraspTests.from_arrays(f, "held_")
-        meta = json.loads(str(f["metadata"]))
+        meta = artifacts.metadata(f)
     train.success, held.success = train.success.astype(bool), held.success.astype(bool)
     return train, held, meta
 

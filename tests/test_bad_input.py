@@ -376,3 +376,110 @@ def test_step_refuses_bools_and_a_cost_without_a_goal_flag(env):
             env.step(action)
     with raises(ValueError, "cost must return a pair (cost, goal)"):
         env.step(13)
+
+
+# ---------------------------------------------------------------- loaders
+
+
+def _loaders():
+    from course_lib import lrc, nfq, success
+    from course_lib.cells.jaco import GraspMap
+
+    return {
+        "success predictor": success.load_predictor,
+        "Q-function policy": nfq.load_policy,
+        "long-range controller": lrc.LongRangeController.load,
+        "grasp map": GraspMap.load,
+        "grasp-test set": success.load_grasp_tests,
+    }
+
+
+LOADERS = list(_loaders())
+
+
+@pytest.mark.parametrize("artifact", LOADERS)
+@pytest.mark.parametrize("content", [b"", b"PK\x03\x04 truncated", b"not a zip at all"])
+def test_unreadable_files_name_the_file_and_the_artifact(tmp_path, artifact, content):
+    from course_lib.artifacts import ArtifactError
+
+    path = tmp_path / "broken.npz"
+    path.write_bytes(content)
+    with raises(ArtifactError, f"{path} is not a readable .npz file (expected a {artifact})"):
+        _loaders()[artifact](path)
+
+
+@pytest.mark.parametrize("artifact", LOADERS)
+def test_a_missing_file_names_the_artifact(tmp_path, artifact):
+    with raises(FileNotFoundError, f"expected a {artifact}"):
+        _loaders()[artifact](tmp_path / "nosuch.npz")
+
+
+def test_swapped_policy_and_predictor_name_the_file():
+    from course_lib import src
+    from course_lib.artifacts import ArtifactError
+
+    with raises(ArtifactError, f"{src.POLICY_PATH} is not a valid success predictor"):
+        src.load_src(policy=src.PREDICTOR_PATH, predictor=src.POLICY_PATH)
+    with raises(ArtifactError, f"{src.PREDICTOR_PATH} is not a Q-function policy"):
+        _loaders()["Q-function policy"](src.PREDICTOR_PATH)
+
+
+def _copy_with(tmp_path, source, change):
+    with np.load(source, allow_pickle=False) as f:
+        arrays = dict(f)
+    change(arrays)
+    path = tmp_path / source.name
+    np.savez(path, **arrays)
+    return path
+
+
+@pytest.mark.parametrize(
+    "source,artifact",
+    [
+        ("lr_predictor.npz", "success predictor"),
+        ("lr_src_policy.npz", "Q-function policy"),
+        ("lrc_weights.npz", "long-range controller"),
+    ],
+)
+def test_nan_weights_are_refused_at_load(tmp_path, source, artifact):
+    from course_lib import paths
+    from course_lib.artifacts import ArtifactError
+
+    def poison(arrays):
+        key = next(k for k in arrays if k not in ("metadata", "history", "actions", "low", "high"))
+        arrays[key] = np.full_like(arrays[key], np.nan)
+
+    path = _copy_with(tmp_path, paths.DATA / source, poison)
+    with raises(ArtifactError, f"{path} is not a valid {artifact}"):
+        _loaders()[artifact](path)
+
+
+def test_bad_json_and_wrong_shapes_name_the_file(tmp_path):
+    from course_lib import paths
+    from course_lib.artifacts import ArtifactError
+
+    def bad_json(arrays):
+        arrays["metadata"] = np.array("{not json")
+
+    path = _copy_with(tmp_path, paths.DATA / "lr_predictor.npz", bad_json)
+    with raises(ArtifactError, "metadata is not valid JSON"):
+        _loaders()["success predictor"](path)
+
+    def wrong_shape(arrays):
+        arrays["p0"] = np.zeros((3, 3))
+
+    path = _copy_with(tmp_path, paths.DATA / "lrc_weights.npz", wrong_shape)
+    with raises(ArtifactError, "entry 'p0' must have shape (20, 2)"):
+        _loaders()["long-range controller"](path)
+
+
+def test_a_pickled_array_is_refused(tmp_path):
+    from course_lib import paths
+    from course_lib.artifacts import ArtifactError
+
+    def pickled(arrays):
+        arrays["x"] = np.array([{"evil": 1}], dtype=object)
+
+    path = _copy_with(tmp_path, paths.DATA / "jaco_success_map.npz", pickled)
+    with raises(ArtifactError, str(path)):
+        _loaders()["grasp map"](path)

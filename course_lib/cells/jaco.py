@@ -35,7 +35,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from course_lib import colour, paths, validate
+from course_lib import artifacts, colour, paths, validate
 from course_lib.render import Camera
 
 SCENE = paths.SIMS / "jaco_scene.xml"
@@ -826,15 +826,22 @@ class GraspMap:
 
     @classmethod
     def load(cls, path: Path) -> GraspMap:
-        with np.load(path) as f:
+        """A map written by :meth:`save` (no pickles; keys and shapes checked)."""
+        keys = ("x", "y", "success", "lift", "hand", "bowl_xy", "height")
+        with artifacts.open_npz(path, "grasp map", keys) as f:
+            x, y = artifacts.array(f, "x", (None,)), artifacts.array(f, "y", (None,))
+            grid = (len(y), len(x))
+            artifacts.array(f, "success", grid)
+            artifacts.array(f, "lift", grid)
+            validate.array(f["hand"], "entry 'hand'", (*grid, 2), finite=False)
             return cls(
                 f["x"],
                 f["y"],
                 f["success"].astype(bool),
                 f["lift"].astype(float),
                 f["hand"].astype(float),
-                f["bowl_xy"],
-                float(f["height"]),
+                artifacts.array(f, "bowl_xy", (2,)),
+                float(artifacts.array(f, "height", ())),
             )
 
 
