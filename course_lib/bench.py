@@ -10,12 +10,16 @@ from __future__ import annotations
 import importlib
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import torch
 
 BENCHES: list[str] = [
     "course_lib.wh_experiment:bench",
     "course_lib.cells.jaco:bench",
     "course_lib.nfq:bench",
+    "course_lib.bench:nfq_fit_peak",
 ]
 
 
@@ -40,4 +44,66 @@ def run(only: str | None = None) -> dict[str, float]:
         module, func = entry.split(":")
         print(f"bench {entry} ...", file=sys.stderr)
         figures.update(getattr(importlib.import_module(module), func)())
+    return figures
+
+
+def mlp_epoch_flops(sizes: Sequence[int], patterns: int) -> int:
+    """Multiply-add FLOPs (2 per multiply-add) of one full-batch epoch of a dense MLP.
+
+    Forward ``W_l a_l`` and backward ``δ_l a_lᵀ`` cost 2·in·out per pattern and layer; the
+    back-propagated ``W_lᵀ δ_l`` is needed below the first layer only. Biases, activations and
+    the optimiser step are not counted.
+    """
+    pairs = [a * b for a, b in zip(sizes[:-1], sizes[1:], strict=False)]
+    return 2 * patterns * (2 * sum(pairs) + sum(pairs[1:]))
+
+
+def sgemm_gflops(n: int = 2048, repeat: int = 5) -> float:
+    """torch's float32 ``n × n`` matrix product at the current thread count (GFLOP/s, best of
+    ``repeat``): the machine's practical arithmetic limit for the fit."""
+    a, b, c = torch.randn(n, n), torch.randn(n, n), torch.empty(n, n)
+    seconds = timeit(lambda: torch.mm(a, b, out=c), repeat) / 1e3
+    return 2 * n**3 / seconds / 1e9
+
+
+def nfq_fit_peak(patterns: int = 14_000, repeat: int = 3) -> dict[str, float]:
+    """One NFQ fit (``QFunction.fit``: the 9–20–20–1 net, 300 Rprop epochs on ``patterns``
+    patterns) against a large matrix product, at 1 and 2 torch threads; fits and products
+    alternate so that their ratio holds on a busy machine.
+
+    ``nfq_fit_fraction_of_peak`` = the fit's GFLOP/s over ``sgemm_gflops`` at the same threads.
+    """
+    from course_lib import nfq
+    from course_lib.nets import RpropConfig
+
+    rng = np.random.default_rng(0)
+    low, high = np.array([-1, -1, -1, 0.05, -0.1, -0.1]), np.array([1, 1, 1, 0.25, 0.1, 0.1])
+    q = nfq.QFunction(nfq.directions_3d(), low, high)
+    x = q.inputs(rng.uniform(low, high, (patterns, 6)), rng.integers(27, size=patterns))
+    y = torch.as_tensor(rng.uniform(0, 1, patterns), dtype=torch.float32)
+    initial = {k: v.clone() for k, v in q.model.state_dict().items()}
+    config = RpropConfig(epochs=300)
+
+    def fit() -> None:
+        q.model.load_state_dict(initial)
+        q.fit(x, y, config)
+
+    sizes = [x.shape[1], *q.hidden, 1]
+    flops = config.epochs * mlp_epoch_flops(sizes, patterns)
+    before = torch.get_num_threads()
+    figures: dict[str, float] = {}
+    try:
+        for threads, suffix in ((1, ""), (2, "_2t")):
+            torch.set_num_threads(threads)
+            fit_ms, peak = [], []
+            for _ in range(repeat):
+                fit_ms.append(timeit(fit, 1, warmup=0 if fit_ms else 1))
+                peak.append(sgemm_gflops())
+            ms, gemm = float(np.median(fit_ms)), float(np.median(peak))
+            figures[f"nfq_fit_ms_14k{suffix}"] = ms
+            figures[f"nfq_fit_gflops{suffix}"] = flops / (ms / 1e3) / 1e9
+            figures[f"sgemm_gflops{suffix}"] = gemm
+            figures[f"nfq_fit_fraction_of_peak{suffix}"] = flops / (ms / 1e3) / 1e9 / gemm
+    finally:
+        torch.set_num_threads(before)
     return figures
