@@ -1,4 +1,4 @@
-"""Command line: ``python -m course_lib {reproduce,release,bench} ...``."""
+"""Command line: ``python -m course_lib {reproduce,release,grade,bench} ...``."""
 
 from __future__ import annotations
 
@@ -46,6 +46,25 @@ def _release(args: argparse.Namespace) -> int:
     return 0
 
 
+def _grade(args: argparse.Namespace) -> int:
+    from course_lib import batch_grade, paths
+
+    try:
+        rows = batch_grade.grade_folder(
+            args.submissions,
+            release=args.release,
+            out=args.out,
+            notebook_timeout=args.notebook_timeout,
+            case_timeout=args.case_timeout,
+        )
+    except (ValueError, paths.CheckoutNotFound) as exc:
+        print(f"grade: {exc}", file=sys.stderr)
+        return 2
+    print(batch_grade.summary(rows))
+    print(f"wrote {args.out}")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from course_lib import bench
 
@@ -79,6 +98,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--solutions", help="folder of the solution notebooks (default: the checkout's)")
     p.add_argument("--notebooks", help="folder of the student notebooks (default: beside it)")
     p.set_defaults(func=_release)
+
+    p = sub.add_parser("grade", help="grade a class's submitted notebooks into a CSV file")
+    p.add_argument("submissions", help="folder of submissions: <student>/<NN_chapter>.ipynb")
+    p.add_argument("--out", default="grades.csv", help="the CSV file (default: grades.csv)")
+    p.add_argument(
+        "--release",
+        help="folder of the released notebooks the submissions came from"
+        " (default: the checkout's notebooks/)",
+    )
+    p.add_argument("--notebook-timeout", type=float, default=600.0, help="seconds per notebook")
+    p.add_argument("--case-timeout", type=float, default=30.0, help="seconds per check case")
+    p.set_defaults(func=_grade)
 
     p = sub.add_parser("bench", help="measure the cells' and learners' speed")
     p.add_argument("--json", action="store_true")

@@ -283,10 +283,11 @@ def exercise(chapter: str, reference: Callable[[], Any], wrong: Sequence[Callabl
     return decorate
 
 
-def verdicts() -> dict[str, dict]:
-    """:data:`RESULTS` as plain data: status, cases passed, and the first failing case."""
+def verdicts(results: dict[str, CheckResult] | None = None) -> dict[str, dict]:
+    """Check results (default :data:`RESULTS`) as plain data: status, cases passed, and the
+    first failing case."""
     out = {}
-    for key, result in RESULTS.items():
+    for key, result in (RESULTS if results is None else results).items():
         bad = next((c for c in result.cases if c.status != PASSED), None)
         where = ""
         if bad is not None:
