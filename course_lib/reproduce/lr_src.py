@@ -41,7 +41,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from course_lib import nfq, paths, src, success
+from course_lib import nfq, paths, seeding, src, success
 from course_lib.cells.jaco import JacoCell
 from course_lib.cells.jaco_env import check_heights
 from course_lib.report import Report
@@ -49,6 +49,15 @@ from course_lib.report import Report
 COMMAND = "python -m course_lib reproduce lr-src"
 TESTS_FILE = paths.DATA / "lr_grasp_tests.npz"
 RESULTS_FILE = paths.DATA / "lr_src_results.json"
+# The section's random streams (course_lib.seeding); each draw has its own.
+STREAMS = {
+    "grasp tests": 1,  # the predictor's training and held-out tests
+    "selection": 3,  # starts of LR's policy selection
+    "final starts": 4,  # starts of the final evaluation
+    "predictor weights": 5,  # initial weights of σ's nets
+    "q weights": 6,  # initial weights of the Q-MLP
+    "episodes": 7,  # the NFQ episodes' start poses and exploration
+}
 
 
 @dataclass(frozen=True)
@@ -116,8 +125,9 @@ def _gate(p: SRCProtocol) -> tuple[float, float] | None:
 
 def train_predictor(cell: JacoCell, seed: int, protocol: SRCProtocol) -> dict:
     """Step 1: grasp tests, σ, and its held-out figures."""
-    rng = np.random.default_rng([seed, 1])
-    config = protocol.predictor
+    streams = seeding.Streams(seed, STREAMS)
+    rng = streams.rng("grasp tests")
+    config = dataclasses.replace(protocol.predictor, seed=streams.int_seed("predictor weights"))
     h = protocol.heights
     train = success.collect_grasp_tests(cell, config.samples, rng, heights=h, progress=_tqdm)
     held = success.collect_grasp_tests(cell, config.heldout, rng, heights=h, progress=_tqdm)
@@ -138,7 +148,7 @@ def train_predictor(cell: JacoCell, seed: int, protocol: SRCProtocol) -> dict:
 
 def select_policy(cell, result: nfq.TrainingResult, predictor, seed: int, p: SRCProtocol):
     """Step 3 (LR §VI-C,D): the selection table, LR's chosen policy and its index."""
-    rng = np.random.default_rng([seed, 3])
+    rng = seeding.Streams(seed, STREAMS).rng("selection")
     central = [(t, (0.0, 0.0)) for t in src.start_poses(cell, (0.0, 0.0), p.selection_starts, rng)]
     displaced = [
         (t, (x, 0.0))
@@ -266,15 +276,18 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     success.save_grasp_tests(report.artifact(TESTS_FILE.name), pred["train"], pred["held"], meta)
     t_pred = time.perf_counter()
 
-    config = dataclasses.replace(p.nfq, seed=seed)
-    result, env = src.train_src(predictor, config, seed=seed, progress=_tqdm, heights=_gate(p))
+    streams = seeding.Streams(seed, STREAMS)
+    config = dataclasses.replace(p.nfq, seed=streams.int_seed("q weights"))
+    result, env = src.train_src(
+        predictor, config, seed=streams.int_seed("episodes"), progress=_tqdm, heights=_gate(p)
+    )
     t_nfq = time.perf_counter()
 
     sel = select_policy(cell, result, predictor, seed, p)
     single = sel["policy"]
     q = nfq.MeanQ([_q_function(result, w) for w in result.policies]) if p.act_on_mean else single
     controller = src.ShortRangeController(q, predictor, _gate(p))
-    rng = np.random.default_rng([seed, 4])
+    rng = streams.rng("final starts")
     finals = [
         (t, (x, 0.0))
         for x in p.final_bowls

@@ -18,8 +18,11 @@ import numpy as np
 from tqdm import tqdm
 
 from course_lib import mapping1d as m1
-from course_lib import servo
+from course_lib import seeding, servo
 from course_lib.report import Report
+
+# The section's random streams (course_lib.seeding): samples and initial weights of each net.
+STREAMS = {"samples 1-D": 1, "weights 1-D": 2, "distorted": 3, "2-D": 4, "oversized": 5}
 
 
 @dataclass(frozen=True)
@@ -505,7 +508,9 @@ def run(seed: int, report: Report) -> dict:
     import torch
 
     torch.set_num_threads(1)  # tiny networks: one thread is fastest
-    setup = MappingSetup(seed=seed)
+    streams = seeding.Streams(seed, STREAMS)
+    fit = m1.FitConfig(seed=streams.int_seed("weights 1-D"))
+    setup = MappingSetup(seed=streams.int_seed("samples 1-D"), fit=fit)
     learned = learned_1d(setup)
     files: list[str] = []
     figures: dict = {
@@ -555,7 +560,7 @@ def run(seed: int, report: Report) -> dict:
     )
 
     # sign condition: the counter-example
-    bad = distorted_1d(seed)
+    bad = distorted_1d(streams.int_seed("distorted"))
     starts = np.linspace(-0.4, 0.8, 25)
     ends_good, _ = final_sensors(learned.f, learned.world, starts, 0.2)
     ends_bad, _ = final_sensors(bad.f, bad.world, starts, 0.2)
@@ -603,7 +608,7 @@ def run(seed: int, report: Report) -> dict:
     )
     files.append(report.figure(fig, "goal_steps", caption).name)
 
-    two = learned_2d(seed)
+    two = learned_2d(streams.int_seed("2-D"))
     goal_pos = goal_grid(two.world, 5)
     goals_2d = two.world.sense(goal_pos)
     starts_2d = goal_grid(two.world, 3, shrink=1.0)
@@ -671,7 +676,7 @@ def run(seed: int, report: Report) -> dict:
     )
 
     # goals outside the training range
-    wide = oversized_1d()
+    wide = oversized_1d(streams.int_seed("oversized"))
     rows = []
     for s_goal in (-300.0, -200.0, 300.0):
         for key, f2 in (
@@ -702,6 +707,15 @@ def run(seed: int, report: Report) -> dict:
         ).name
     )
     figures["outside_range"] = [r[:3] for r in rows]
+    draws = outside_goal_draws(seeds=[streams.int_seed("oversized", i) for i in range(10)])
+    figures["outside_goal_draws"] = len(draws)
+    figures["outside_goal_eq6_lost_rate"] = float(np.mean([not d.eq6_reached for d in draws]))
+    figures["outside_goal_eq5_lost_rate"] = float(np.mean([not d.eq5_reached for d in draws]))
+    report.text(
+        f"Over {len(draws)} over-sized nets (fresh samples and weights each), a goal at −300 px "
+        f"outside the data was lost by eq. (6) in {figures['outside_goal_eq6_lost_rate']:.0%} "
+        f"and by eq. (5) in {figures['outside_goal_eq5_lost_rate']:.0%} of the draws."
+    )
     figures["figure_files"] = files
     return figures
 

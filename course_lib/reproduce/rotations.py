@@ -7,16 +7,21 @@ import sys
 from course_lib import rotation_continuity as rc
 from course_lib import rotation_figures as figs
 from course_lib import rotation_learning as rl
+from course_lib import seeding
 from course_lib.report import Report
 from course_lib.rotation_table import table_one
 
 RANGES_DEG = (30.0, 45.0, 60.0, 90.0, 120.0, 150.0, 180.0)
+# the section's random streams (course_lib.seeding)
+STREAMS = {"probe": 1, "learning": 2}  # probe rotations; training data and weights
 
 
 def run(seed: int, report: Report) -> dict:
     probe_cfg, learn_cfg = rc.ProbeConfig(), rl.LearningConfig()
+    streams = seeding.Streams(seed, STREAMS)
+    probe_seed = streams.int_seed("probe")
     print("   probe ...", file=sys.stderr)
-    probe = rc.probe(probe_cfg, seed)
+    probe = rc.probe(probe_cfg, probe_seed)
     report.text(
         f"Discontinuity probe: {probe_cfg.n_pairs} pairs of rotations {probe_cfg.separation_deg:g}°"
         f" apart per neighbourhood, within {probe_cfg.radius_deg:g}° of its centres (a quarter"
@@ -37,14 +42,14 @@ def run(seed: int, report: Report) -> dict:
         "Each parameter along small motions through the three references (WH Table I)",
     )
 
-    safe = {r: sorted(rc.safe_outputs(r, probe_cfg, seed)) for r in RANGES_DEG}
+    safe = {r: sorted(rc.safe_outputs(r, probe_cfg, probe_seed)) for r in RANGES_DEG}
     report.table(
         ["motions up to", "continuous outputs (ratio ≤ threshold)"],
         [[f"{r:g}°", ", ".join(rc.get(n).label for n in safe[r])] for r in RANGES_DEG],
         "Which outputs a network may use, by motion range (measured)",
     )
 
-    runs = rl.run_learning(learn_cfg, seed, progress=True)
+    runs = rl.run_learning(learn_cfg, streams.int_seed("learning"), progress=True)
     errors = rl.error_table(runs)
     big = max(learn_cfg.ranges_deg)
     near = {r.name: r.near_relative for r in runs if r.range_deg == min(learn_cfg.ranges_deg)}
