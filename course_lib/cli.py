@@ -15,12 +15,32 @@ def _reproduce(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(exc, file=sys.stderr)
         return 2
+    if args.seeds is not None:
+        return _sweep(args)
     results = reproduce.run(
         args.target, seed=args.seed, root=args.out, update_artifacts=args.update_artifacts
     )
     if args.json:
         print(reproduce.dumps(results))
     return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    """``reproduce TARGET --seeds 0-4``: one Ray task per seed, then the aggregate."""
+    from course_lib import paths, sweep
+
+    try:
+        seeds = sweep.parse_seeds(args.seeds)
+    except ValueError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    out = paths.reports(args.out) / f"sweep-{args.target}"
+    agg = sweep.sweep(args.target, seeds, out, address=args.address)
+    if args.update_artifacts:
+        print(f"   wrote {sweep.update_summary(agg)}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(agg, indent=2))
+    return 1 if agg["failed"] else 0
 
 
 def _release(args: argparse.Namespace) -> int:
@@ -84,6 +104,13 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("reproduce", help="run a paper protocol at full size and write reports/")
     p.add_argument("target", help="all, wh, lr, or a section name (see the README)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--seeds",
+        help="a sweep: seeds as 0-4 or 0,3,7, one Ray task each, aggregated over the seeds"
+        " (with --update-artifacts the summary goes to course_lib/data/sweep_summary.json)",
+    )
+    p.add_argument("--address", help="with --seeds: join this Ray cluster instead of a local one")
+    p.add_argument("--json", action="store_true", help="print the headline figures as JSON")
     p.add_argument("--out", help="folder of the report (default: ./reports)")
     p.add_argument(
         "--update-artifacts",

@@ -700,8 +700,8 @@ def run_experiment(
         range_error=np.array([_pad(r.range_error(), config.max_steps + 1) for r in mlp_runs]),
         first_features=feature_errors(mlp_runs[0].sensors, s_ref),
         table_start=np.mean([feature_errors(r.sensors[0], s_ref) for r in mlp_runs], 0),
-        table_converged=np.mean(
-            [feature_errors(r.sensors[-1], s_ref) for r in mlp_runs if r.converged], 0
+        table_converged=_mean_features(
+            [feature_errors(r.sensors[-1], s_ref) for r in mlp_runs if r.converged]
         ),
         table_step=np.mean(
             [feature_errors(r.sensors[k], s_ref) for r in mlp_runs if len(r.sensors) > k], 0
@@ -724,6 +724,11 @@ def run_experiment(
     figures["seconds"] = round(time.perf_counter() - t0, 1)
     cell.close()
     return figures, arrays
+
+
+def _mean_features(errors: list[np.ndarray]) -> np.ndarray:
+    """Mean (4 features, ΔX ΔY Δd) over runs; NaN where no run qualifies (none converged)."""
+    return np.mean(errors, 0) if errors else np.full((4, 3), np.nan)
 
 
 def _pad(x: np.ndarray, n: int) -> np.ndarray:

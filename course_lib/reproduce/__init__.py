@@ -59,11 +59,17 @@ def resolve(name: str) -> list[str]:
 
 
 def run(
-    name: str, seed: int = 0, as_json: bool = False, root=None, update_artifacts: bool = False
+    name: str,
+    seed: int = 0,
+    as_json: bool = False,
+    root=None,
+    update_artifacts: bool = False,
+    options: dict[str, dict] | None = None,
 ) -> dict:
     """Run a section or group, write its report under ``root`` (default ``./reports``) and its
     artifacts under ``root/artifacts``, or over the committed ones in ``course_lib/data`` with
-    ``update_artifacts``; return {section: figures}."""
+    ``update_artifacts``; return {section: figures}. ``options[section]`` are keyword arguments
+    of that section's ``run`` (e.g. a reduced ``protocol``)."""
     root = paths.reports(root)
     artifacts = paths.DATA if update_artifacts else root / "artifacts"
     results: dict[str, dict] = {}
@@ -72,7 +78,8 @@ def run(
         t0 = time.perf_counter()
         print(f"== reproduce {section}: {title}", file=sys.stderr)
         report = Report(section, title, root, artifacts)
-        figures = importlib.import_module(module).run(seed=seed, report=report)
+        kwargs = (options or {}).get(section, {})
+        figures = importlib.import_module(module).run(seed=seed, report=report, **kwargs)
         figures.setdefault("seconds", round(time.perf_counter() - t0, 1))
         report.text(f"Seed {seed}; {figures['seconds']} s on this machine.")
         path = report.write()

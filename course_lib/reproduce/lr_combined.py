@@ -612,13 +612,19 @@ def load_results() -> dict:
     return json.loads(RESULTS.read_text())
 
 
-def run(seed: int, report) -> dict:
+def run(
+    seed: int,
+    report,
+    protocol: Protocol | None = None,
+    lrc_config: lrc.LRCConfig | None = None,
+) -> dict:
+    """The section at full size (``protocol``, ``lrc_config``: reduced in tests)."""
     from course_lib.cells.jaco import JacoCell
 
     t0 = time.perf_counter()
-    protocol = Protocol()
+    protocol = protocol or Protocol()
     with JacoCell() as cell:
-        model, pairs, lrc_res = train_and_evaluate_lrc(cell, protocol, seed=seed)
+        model, pairs, lrc_res = train_and_evaluate_lrc(cell, protocol, lrc_config, seed=seed)
         short = short_range(cell, report.artifacts)
         comb = combined_experiments(cell, model, short, protocol, seed)
     seconds = time.perf_counter() - t0

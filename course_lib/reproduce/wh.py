@@ -214,9 +214,11 @@ def condition_rows(figures: dict) -> list[list]:
     return rows
 
 
-def run(seed: int, report: Report, config: E.WHConfig = E.WHConfig()) -> dict:
+def run(seed: int, report: Report, config: E.WHConfig | None = None) -> dict:
+    """The section at full size (``config``: the WH protocol, reduced in tests)."""
     torch.set_num_threads(1)
     matplotlib.use("Agg")
+    config = config or E.WHConfig()
     figures, arrays = E.run_experiment(config, seed=seed, progress=True)
     save(figures, arrays, seed, report.artifacts)
     track = figures["tracking_error_mm"]

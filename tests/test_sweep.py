@@ -1,0 +1,120 @@
+"""Sweeps over seeds (course_lib.sweep): seed lists, the aggregate against hand-made per-seed
+results, a failed seed reported, and a reduced protocol on a local Ray with two seeds."""
+
+import json
+from math import comb
+
+import numpy as np
+import pytest
+
+from course_lib import sweep
+from course_lib import wh_experiment as E
+from course_lib.reproduce.headlines import HEADLINES, Headline
+
+
+def test_seed_lists_and_ranges():
+    assert sweep.parse_seeds("0-4") == [0, 1, 2, 3, 4]
+    assert sweep.parse_seeds("0,3,7") == [0, 3, 7]
+    assert sweep.parse_seeds("5, 0-1") == [5, 0, 1]
+    for bad in ("", "a", "4-2", "1,1", "-1", "0-2,2"):
+        with pytest.raises(ValueError, match="--seeds"):
+            sweep.parse_seeds(bad)
+
+
+def test_headlines_read_nested_figures_and_skip_what_is_missing():
+    figures = {"a": {"b.5": 2}, "ok": True, "nan": float("nan"), "s": "x"}
+    assert Headline("a/b.5", "").read(figures) == 2.0
+    assert Headline("ok", "").read(figures) == 1.0
+    for path in ("nan", "s", "a/c", "z"):
+        assert Headline(path, "").read(figures) is None
+
+
+def _exact_median_quantile(x: np.ndarray, q: float) -> float:
+    """The q-quantile of the bootstrap median of x (odd n), from its exact distribution:
+    P(median ≤ x_(k)) = P(at least (n+1)/2 of n draws are ≤ x_(k))."""
+    x, n = np.sort(x), len(x)
+    need = (n + 1) // 2
+    for k in range(1, n + 1):
+        p = k / n
+        cdf = sum(comb(n, j) * p**j * (1 - p) ** (n - j) for j in range(need, n + 1))
+        if cdf >= q:
+            return float(x[k - 1])
+    return float(x[-1])
+
+
+def test_bootstrap_interval_of_the_median_matches_its_exact_distribution():
+    x = np.array([0.91, 0.99, 0.95, 0.97, 0.62, 0.98, 0.96, 0.94, 1.0])
+    low, high = sweep.median_interval(x)
+    assert low == _exact_median_quantile(x, 0.025) and high == _exact_median_quantile(x, 0.975)
+    assert sweep.median_interval([0.5]) is None
+    assert sweep.median_interval([0.5, 0.5, 0.5]) == (0.5, 0.5)
+
+
+def _result(seed, image=None, converged=None, error=None):
+    figures = (
+        None if error else {"wh": {"image_error_px_mean": image, "converged_fraction": converged}}
+    )
+    return sweep.SeedResult(seed, f"seed-{seed}", 10.0 + seed, figures=figures, error=error)
+
+
+def test_aggregate_of_hand_made_seeds_reports_the_failed_one():
+    results = [
+        _result(0, 0.24, 1.0),
+        _result(1, 0.30, 0.95),
+        _result(2, error="Traceback ...\nValueError: measuring S'_ref failed"),
+        _result(3, 0.20, 1.0),
+        _result(4, None, 1.0),  # a figure the seed did not give
+    ]
+    agg = sweep.aggregate("wh", results, wall_s=61.0)
+    assert agg["seeds"] == [0, 1, 2, 3, 4] and agg["failed"] == [2]
+    wh = agg["sections"]["wh"]
+    assert wh["failed"] == {"2": "ValueError: measuring S'_ref failed"}
+    image = wh["figures"]["image_error_px_mean"]
+    assert image["values"] == {"0": 0.24, "1": 0.30, "3": 0.20, "4": None}
+    assert (image["n"], image["median"], image["min"], image["max"]) == (3, 0.24, 0.20, 0.30)
+    assert image["paper"] == 0.37
+    conv = wh["figures"]["converged_fraction"]
+    assert (conv["n"], conv["median"], conv["min"]) == (4, 1.0, 0.95)
+    assert set(wh["figures"]) == {h.path for h in HEADLINES["wh"]}
+    text = sweep.quote("wh", "image_error_px_mean", summary=agg["sections"])
+    assert text == "0.24 (median of 3 seeds, 1 failed, 0.2–0.3)"
+
+
+def test_report_and_summary_files(tmp_path):
+    agg = sweep.aggregate("wh", [_result(0, 0.24, 1.0), _result(1, 0.3, 0.9)], wall_s=5.0)
+    page = sweep.write_report(agg, tmp_path)
+    assert "| mean image error after 50 steps (px) | 0.37 | 0.27 |" in page.read_text()
+    assert (tmp_path / "figures" / "sweep_wh_wh.png").exists()
+    path = sweep.update_summary(agg, tmp_path / "committed.json")
+    sweep.update_summary(sweep.aggregate("mapping", [], None), path)  # other sections are kept
+    assert set(sweep.load_summary(path)) == {"wh", "mapping"}
+    with pytest.raises(FileNotFoundError, match="--seeds"):
+        sweep.load_summary(tmp_path / "none.json")
+
+
+def test_a_seed_that_raises_is_returned_with_its_error(tmp_path):
+    r = sweep.run_seed("wh", 3, tmp_path, options={"wh": {"no_such_option": 1}})
+    assert not r.ok and r.figures is None and "no_such_option" in r.error
+    assert "no_such_option" in (tmp_path / "seed-3" / "log.txt").read_text()
+
+
+TINY_WH = E.WHConfig(
+    samples=12, test_samples=3, iterations=3, starts=2, report_step=2, max_steps=3,
+    tol_window=1, goal_readings=1,
+)  # fmt: skip
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_reduced_wh_on_a_local_ray_with_two_seeds(tmp_path):
+    pytest.importorskip("ray")
+    agg = sweep.sweep("wh", [0, 1], tmp_path, options={"wh": {"config": TINY_WH}}, progress=False)
+    assert agg["failed"] == []
+    for seed in (0, 1):
+        folder = tmp_path / f"seed-{seed}"
+        figures = json.loads((folder / "figures.json").read_text())["wh"]
+        assert (folder / "wh.md").exists() and (folder / "artifacts" / "wh_results.json").exists()
+        got = agg["sections"]["wh"]["figures"]["image_error_px_mean"]["values"][str(seed)]
+        assert got == figures["image_error_px_mean"]
+    per_seed = agg["sections"]["wh"]["figures"]["train_rms_percent"]["values"]
+    assert per_seed["0"] != per_seed["1"]  # the seeds ran different draws
+    assert (tmp_path / "sweep_wh.md").exists() and (tmp_path / "summary.json").exists()
