@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from course_lib import validate
 from course_lib.lrc import LongRangeController, hand_distance
 
 SRC = "src"
@@ -52,18 +53,14 @@ class CombinedConfig:
     stall_time: float = 2.0  # s of an unchanged SRC state before the attempt ends as "stalled"
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.activation <= 1.0:
-            raise ValueError(f"activation must be in (0, 1], got {self.activation}")
-        if not 0.0 < self.threshold < 1.0:
-            raise ValueError(f"threshold must be in (0, 1), got {self.threshold}")
-        if self.max_time <= 0:
-            raise ValueError(f"max_time must be > 0 s, got {self.max_time}")
-        if self.lost_timeout <= 0:
-            raise ValueError(f"lost_timeout must be > 0 s, got {self.lost_timeout}")
-        if self.settle_tolerance <= 0:
-            raise ValueError(f"settle_tolerance must be > 0 m, got {self.settle_tolerance}")
-        if self.stall_time <= 0:
-            raise ValueError(f"stall_time must be > 0 s, got {self.stall_time}")
+        validate.real(self.activation, "activation", low=0.0, high=1.0, open_low=True)
+        validate.real(self.threshold, "threshold", low=0.0, high=1.0, open_low=True, open_high=True)
+        for name in ("max_time", "lost_timeout", "settle_tolerance", "stall_time"):
+            validate.positive(getattr(self, name), name)
+        if not isinstance(self.settle_first, bool | np.bool_):
+            raise validate.ArgumentTypeError(
+                f"settle_first must be True or False, got {self.settle_first!r}"
+            )
 
 
 def in_activation_area(hand: np.ndarray | None, activation: float = 0.9) -> bool:
@@ -261,12 +258,10 @@ class Turntable:
     phase: float = 0.0  # rad: angle of the bowl at t = 0
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.radius <= 0.10 + 1e-12:
-            raise ValueError(f"radius must be in [0, 0.10] m (LR §VIII-A), got {self.radius}")
-        if not np.isfinite(self.angular_speed):
-            raise ValueError(f"angular_speed must be finite, got {self.angular_speed}")
-        if len(self.centre) != 2 or not np.all(np.isfinite(self.centre)):
-            raise ValueError(f"centre must be two finite numbers (m), got {self.centre}")
+        validate.real(self.radius, "radius (m, LR §VIII-A)", low=0.0, high=0.10 + 1e-12)
+        validate.real(self.angular_speed, "angular_speed")
+        validate.real(self.phase, "phase")
+        validate.reals(self.centre, "centre", 2)
 
     @property
     def speed(self) -> float:
@@ -291,8 +286,7 @@ def error_axes(n_directions: int) -> np.ndarray:
     ``(cos φ, sin φ, 0)`` tilts the optical axis towards direction φ + 90° in the image; together
     the axes turn the view "in any direction" (LR §VIII-B).
     """
-    if n_directions < 1:
-        raise ValueError(f"n_directions must be ≥ 1, got {n_directions}")
+    n_directions = validate.count(n_directions, "n_directions", low=1)
     phi = 2 * np.pi * np.arange(n_directions) / n_directions
     return np.column_stack([np.cos(phi), np.sin(phi), np.zeros(n_directions)])
 
@@ -305,11 +299,10 @@ def rotate_table_camera(cell: Any, axis: np.ndarray, degrees: float) -> None:
     """
     from scipy.spatial.transform import Rotation
 
-    a = np.asarray(axis, dtype=float)
-    if a.shape != (3,) or not np.isclose(np.linalg.norm(a), 1.0):
+    a = validate.array(axis, "axis", (3,))
+    if not np.isclose(np.linalg.norm(a), 1.0):
         raise ValueError(f"axis must be a unit 3-vector, got {axis!r}")
-    if not np.isfinite(degrees):
-        raise ValueError(f"degrees must be finite, got {degrees!r}")
+    degrees = validate.real(degrees, "degrees")
     angles = Rotation.from_rotvec(np.radians(degrees) * a).as_euler("XYZ", degrees=True)
     for name, angle in zip("xyz", angles, strict=True):
         if angle != 0.0:
@@ -328,8 +321,7 @@ class ImageNoise:
     cameras: tuple[str, ...] = ("hand", "table")
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.sigma) and self.sigma >= 0):
-            raise ValueError(f"sigma must be ≥ 0, got {self.sigma}")
+        validate.real(self.sigma, "sigma", low=0.0)
         if not set(self.cameras) <= {"hand", "table"}:
             raise ValueError(f"cameras must be 'hand' and/or 'table', got {self.cameras}")
 
@@ -355,7 +347,8 @@ def largest_safe_error(errors: np.ndarray, rates: np.ndarray, level: float = 0.9
     ``errors`` ascending (e.g. degrees of camera rotation), ``rates`` the success rate at each;
     returns ``nan`` if the smallest error already fails (LR §VIII-B: 3.5°).
     """
-    e, r = np.asarray(errors, dtype=float), np.asarray(rates, dtype=float)
+    e, r = validate.array(errors, "errors"), validate.array(rates, "rates")
+    validate.real(level, "level", low=0.0, high=1.0)
     if e.shape != r.shape or e.ndim != 1 or len(e) == 0:
         raise ValueError(f"errors and rates must be 1-D of equal length, got {e.shape}, {r.shape}")
     if np.any(np.diff(e) <= 0):
@@ -369,7 +362,8 @@ def success_interval(successes: int, trials: int, confidence: float = 0.95) -> t
     """Wilson score interval of a success rate (SciPy's ``binomtest``): how sure ≥ 0.95 is."""
     from scipy.stats import binomtest
 
-    if trials < 1 or not 0 <= successes <= trials:
-        raise ValueError(f"need 0 ≤ successes ≤ trials and trials ≥ 1, got {successes}/{trials}")
+    trials = validate.count(trials, "trials", low=1)
+    successes = validate.count(successes, "successes (at most trials)", low=0, high=trials)
+    validate.real(confidence, "confidence", low=0.0, high=1.0, open_low=True, open_high=True)
     ci = binomtest(int(successes), int(trials)).proportion_ci(confidence, method="wilson")
     return float(ci.low), float(ci.high)

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from course_lib import artifacts, nets
+from course_lib import artifacts, nets, validate
 
 
 @dataclass(frozen=True)
@@ -48,26 +48,20 @@ class LRCConfig:
     seed: int = 0  # network initialisation
 
     def __post_init__(self) -> None:
-        if self.n_pairs < 10:
-            raise ValueError(f"n_pairs must be ≥ 10, got {self.n_pairs}")
-        if not self.hidden or any(int(h) < 1 for h in self.hidden):
+        validate.count(self.n_pairs, "n_pairs", low=10)
+        if not self.hidden:
             raise ValueError(f"hidden must be positive layer widths, got {self.hidden}")
-        if self.epochs < 1:
-            raise ValueError(f"epochs must be ≥ 1, got {self.epochs}")
-        if not 0.0 < self.height <= 0.20:
-            raise ValueError(
-                f"height must be in (0, 0.20] m (the area is 20 cm tall), got {self.height}"
-            )
-        if len(self.area) != 2 or min(self.area) <= 0:
-            raise ValueError(f"area must be two positive extents (m), got {self.area}")
-        if self.rows < 2:
-            raise ValueError(f"rows must be ≥ 2, got {self.rows}")
-        if len(self.hold_offset) != 2 or not np.all(np.isfinite(self.hold_offset)):
-            raise ValueError(f"hold_offset must be two finite numbers (m), got {self.hold_offset}")
-        if self.settle_tolerance <= 0:
-            raise ValueError(f"settle_tolerance must be > 0 m, got {self.settle_tolerance}")
-        if self.max_move_time <= 0:
-            raise ValueError(f"max_move_time must be > 0 s, got {self.max_move_time}")
+        validate.counts(self.hidden, "hidden", low=1)
+        validate.count(self.epochs, "epochs", low=1)
+        validate.real(
+            self.height, "height (m; the area is 20 cm tall)", low=0.0, high=0.20, open_low=True
+        )
+        validate.reals(self.area, "area", 2, low=0.0, open_low=True)
+        validate.count(self.rows, "rows", low=2)
+        validate.reals(self.hold_offset, "hold_offset", 2)
+        validate.positive(self.settle_tolerance, "settle_tolerance")
+        validate.positive(self.max_move_time, "max_move_time")
+        validate.count(self.seed, "seed")
 
 
 def sweep_path(config: LRCConfig = LRCConfig(), n: int | None = None) -> np.ndarray:
@@ -76,9 +70,7 @@ def sweep_path(config: LRCConfig = LRCConfig(), n: int | None = None) -> np.ndar
     The rows run along the long side (x), stepping across the short side (y); the path starts at
     the corner (−x, −y). Centred on the working-area frame's origin.
     """
-    n = config.n_pairs if n is None else int(n)
-    if n < 2:
-        raise ValueError(f"n must be ≥ 2 points, got {n}")
+    n = config.n_pairs if n is None else validate.count(n, "n (points)", low=2)
     hx, hy = config.area[0] / 2, config.area[1] / 2
     ys = np.linspace(-hy, hy, config.rows)
     corners = []
@@ -105,8 +97,7 @@ class Pairs:
 
     def split(self, fraction: float, rng: np.random.Generator) -> tuple[Pairs, Pairs]:
         """Random (train, held-out) split with ``fraction`` of the pairs held out."""
-        if not 0.0 < fraction < 1.0:
-            raise ValueError(f"fraction must be in (0, 1), got {fraction}")
+        validate.real(fraction, "fraction", low=0.0, high=1.0, open_low=True, open_high=True)
         idx = rng.permutation(len(self))
         k = int(round(fraction * len(self)))
         held, train = idx[:k], idx[k:]
@@ -158,8 +149,8 @@ class LongRangeController:
 
     def predict(self, table: np.ndarray) -> np.ndarray:
         """Tool positions (…, 2) in metres for table-camera points (…, 2)."""
-        x = np.asarray(table, dtype=float)
-        if x.shape[-1] != 2:
+        x = validate.array(table, "table points", finite=False)
+        if x.ndim == 0 or x.shape[-1] != 2:
             raise ValueError(f"table points must have shape (..., 2), got {x.shape}")
         if not np.all(np.isfinite(x)):
             raise ValueError("table points contain non-finite values (object not visible?)")
@@ -215,7 +206,7 @@ def prediction_error(lrc: LongRangeController, pairs: Pairs) -> np.ndarray:
 
 def affine_fit(table: np.ndarray, tool: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares affine baseline τ ≈ A ι^T + b; returns (A (2, 2), b (2,))."""
-    x, y = np.asarray(table, dtype=float), np.asarray(tool, dtype=float)
+    x, y = validate.array(table, "table"), validate.array(tool, "tool")
     if x.ndim != 2 or x.shape[1] != 2 or y.shape != x.shape:
         raise ValueError(f"table and tool must both have shape (n, 2), got {x.shape}, {y.shape}")
     design = np.column_stack([x, np.ones(len(x))])
@@ -239,9 +230,7 @@ def worst_direction(J: np.ndarray) -> tuple[np.ndarray, float]:
     The right singular vector of the smallest singular value of ``J`` (sign: positive y, or
     positive x when y is zero) and σ_min / σ_max (1: isotropic; near 0: no depth at all).
     """
-    J = np.asarray(J, dtype=float)
-    if J.shape != (2, 2) or not np.all(np.isfinite(J)):
-        raise ValueError(f"J must be a finite 2x2 matrix, got shape {J.shape}")
+    J = validate.array(J, "J", (2, 2))
     _, s, vt = np.linalg.svd(J)
     d = vt[-1]
     if d[1] < 0 or (d[1] == 0 and d[0] < 0):
@@ -355,7 +344,7 @@ def evaluate_lrc(
 
     ``bowl_xy`` (n, 2) and ``start_xyz`` (n, 3) in the working-area frame.
     """
-    bowl_xy, start_xyz = np.asarray(bowl_xy, float), np.asarray(start_xyz, float)
+    bowl_xy, start_xyz = validate.array(bowl_xy, "bowl_xy"), validate.array(start_xyz, "start_xyz")
     if bowl_xy.ndim != 2 or bowl_xy.shape[1] != 2 or start_xyz.shape != (len(bowl_xy), 3):
         raise ValueError(
             f"need bowl_xy (n, 2) and start_xyz (n, 3), got {bowl_xy.shape}, {start_xyz.shape}"

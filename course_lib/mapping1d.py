@@ -24,14 +24,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from course_lib import nets
+from course_lib import nets, validate
 
 
 def _positive(obj: object, *names: str) -> None:
     for name in names:
-        value = getattr(obj, name)
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be finite and > 0, got {value}")
+        validate.positive(getattr(obj, name), name)
 
 
 def _noise(shape: tuple[int, ...], std: float, rng: np.random.Generator | None) -> np.ndarray:
@@ -41,10 +39,7 @@ def _noise(shape: tuple[int, ...], std: float, rng: np.random.Generator | None) 
 
 
 def _finite(x: np.ndarray | float, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=float)
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains non-finite values")
-    return a
+    return validate.array(x, name)
 
 
 @dataclass(frozen=True)
@@ -59,10 +54,15 @@ class PanCamera:
 
     def __post_init__(self) -> None:
         _positive(self, "focal", "half_width", "work_range")
-        if not (math.isfinite(self.bearing) and abs(self.bearing) < math.pi / 2):
-            raise ValueError(f"bearing must be finite and within ±π/2, got {self.bearing}")
-        if not (math.isfinite(self.noise) and self.noise >= 0):
-            raise ValueError(f"noise must be finite and ≥ 0, got {self.noise}")
+        validate.real(
+            self.bearing,
+            "bearing",
+            low=-math.pi / 2,
+            high=math.pi / 2,
+            open_low=True,
+            open_high=True,
+        )
+        validate.real(self.noise, "noise", low=0.0)
         if self.bearing + self.work_range >= math.atan(self.half_width / self.focal) or (
             self.bearing - self.work_range <= -math.atan(self.half_width / self.focal)
         ):
@@ -136,16 +136,11 @@ class PlanarCamera:
 
     def __post_init__(self) -> None:
         _positive(self, "focal", "target_z", "width", "half_width")
-        if not math.isfinite(self.target_x):
-            raise ValueError(f"target_x must be finite, got {self.target_x}")
-        if len(self.work_range) != 2 or not all(
-            math.isfinite(r) and r > 0 for r in self.work_range
-        ):
-            raise ValueError(f"work_range must be two finite values > 0, got {self.work_range}")
+        validate.real(self.target_x, "target_x")
+        validate.reals(self.work_range, "work_range", 2, low=0.0, open_low=True)
         if self.work_range[1] >= self.target_z:
             raise ValueError("work_range depth must stay in front of the bar (< target_z)")
-        if not (math.isfinite(self.noise) and self.noise >= 0):
-            raise ValueError(f"noise must be finite and ≥ 0, got {self.noise}")
+        validate.real(self.noise, "noise", low=0.0)
 
     @property
     def s_ref(self) -> np.ndarray:
@@ -191,10 +186,9 @@ class PlanarCamera:
 
 
 def _uniform(k: int, half: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
-        raise ValueError(f"k (number of samples) must be an integer ≥ 1, got {k!r}")
+    k = validate.count(k, "k (number of samples)", low=1)
     if not isinstance(rng, np.random.Generator):
-        raise ValueError("rng must be a numpy.random.Generator")
+        raise validate.ArgumentTypeError("rng must be a numpy.random.Generator")
     return rng.uniform(-half, half, (int(k), half.size))
 
 
@@ -210,10 +204,9 @@ class FitConfig:
     seed: int = 0  # weight initialisation
 
     def __post_init__(self) -> None:
-        if self.hidden < 1:
-            raise ValueError(f"hidden must be ≥ 1, got {self.hidden}")
-        if self.iterations < 0:
-            raise ValueError(f"iterations must be ≥ 0, got {self.iterations}")
+        validate.count(self.hidden, "hidden", low=1)
+        validate.count(self.iterations, "iterations")
+        validate.count(self.seed, "seed")
 
 
 class LearnedMapping:

@@ -18,12 +18,13 @@ robot cell of Chapter 04 use the same loop). Conventions:
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from course_lib import validate
 
 Vector = np.ndarray
 Mapping = Callable[[Vector], Any]
@@ -35,10 +36,7 @@ class SensorFault(Exception):
 
 def as_vector(x: Any, name: str, size: int | None = None) -> Vector:
     """A finite 1-D float array (scalars become length 1); ValueError naming ``name`` otherwise."""
-    try:
-        v = np.atleast_1d(np.asarray(x, dtype=float))
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be numeric, got {x!r}") from exc
+    v = np.atleast_1d(validate.array(x, name, finite=False))
     if v.ndim != 1 or v.size == 0:
         raise ValueError(f"{name} must be a non-empty 1-D vector, got shape {v.shape}")
     if size is not None and v.size != size:
@@ -62,19 +60,18 @@ class StepRule:
     parts: tuple[tuple[int, ...], ...] = ()  # indices of M in each part; one per cap
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.rho) and self.rho > 0):
-            raise ValueError(f"rho must be finite and > 0, got {self.rho}")
+        validate.positive(self.rho, "rho")
         if len(self.caps) != len(self.parts):
             raise ValueError(
                 f"caps and parts must have the same length, got {len(self.caps)} caps "
                 f"and {len(self.parts)} parts"
             )
         for i, cap in enumerate(self.caps):
-            if not (math.isfinite(cap) and cap > 0):
-                raise ValueError(f"caps[{i}] must be finite and > 0, got {cap}")
+            validate.positive(cap, f"caps[{i}]")
         seen: set[int] = set()
         for i, part in enumerate(self.parts):
-            if len(part) == 0 or any(int(j) != j or j < 0 for j in part):
+            validate.counts(part, f"parts[{i}]")
+            if len(part) == 0:
                 raise ValueError(f"parts[{i}] must be non-empty indices ≥ 0, got {part}")
             if seen & set(part):
                 raise ValueError(f"parts[{i}] overlaps an earlier part: {part}")
@@ -143,29 +140,26 @@ def recursive_motion(
     position + ΔM.
     """
     for name, fn in (("mapping", mapping), ("sense", sense), ("step", step)):
-        if not callable(fn):
-            raise ValueError(f"{name} must be callable, got {fn!r}")
+        validate.function(fn, name)
+    additive = move is None
     if move is None:
         start = as_vector(start, "start")
 
         def move(position: Vector, delta: Vector) -> Vector:
             return position + delta
 
-    elif not callable(move):
-        raise ValueError(f"move must be callable or None, got {move!r}")
+    else:
+        validate.function(move, "move", "(position, ΔM) -> new position")
     if callable(tol):
         done = tol
-    elif isinstance(tol, int | float) and math.isfinite(tol) and tol > 0:
+    else:
+        tol = validate.real(tol, "tol (a number, or a callable)", low=0.0, open_low=True)
 
         def done(recalled: Vector) -> bool:
             return float(np.linalg.norm(recalled)) < tol
 
-    else:
-        raise ValueError(f"tol must be a finite number > 0 or a callable, got {tol!r}")
-    if isinstance(max_steps, bool) or not isinstance(max_steps, int | np.integer) or max_steps < 0:
-        raise ValueError(f"max_steps must be an integer ≥ 0, got {max_steps!r}")
-    if not (math.isfinite(diverge_factor) and diverge_factor > 1):
-        raise ValueError(f"diverge_factor must be finite and > 1, got {diverge_factor}")
+    max_steps = validate.count(max_steps, "max_steps")
+    validate.real(diverge_factor, "diverge_factor", low=1.0, open_low=True)
     bounds = _sensed_range(sensed_range)
 
     sensors: list[Vector] = []
@@ -193,6 +187,11 @@ def recursive_motion(
             reason = "diverged"
             break
         m = as_vector(m, "recalled motion", size_m)
+        if additive and m.size != start.size:
+            raise ValueError(
+                f"mapping returned a motion of {m.size} entries for a start of {start.size}: "
+                "with move=None the motion is added to the position, so the sizes must match"
+            )
         size_m = m.size
         sensors.append(s)
         recalled.append(m)
@@ -279,8 +278,7 @@ def output_shift(mapping: Mapping, s_goal: Any) -> Callable[[Any], Vector]:
 def jacobian(func: Callable[[Any], Any], x: Any, eps: float = 1e-6) -> np.ndarray:
     """Central-difference Jacobian ∂func/∂x (rows: outputs, columns: inputs)."""
     x = as_vector(x, "x")
-    if not (math.isfinite(eps) and eps > 0):
-        raise ValueError(f"eps must be finite and > 0, got {eps}")
+    validate.positive(eps, "eps")
     h = eps * np.maximum(1.0, np.abs(x))
     cols = []
     for j in range(x.size):
@@ -298,9 +296,11 @@ def iteration_matrix(rho: float, jf: Any, jg: Any) -> np.ndarray:
     ``jf`` = ∂f'/∂S (m×n) at the stable pattern, ``jg`` = ∂g/∂M (n×m) of the exact inverse there.
     In 1-D this is the number 1 − ρ·f′(S)·g′(M).
     """
-    if not (math.isfinite(rho) and rho > 0):
-        raise ValueError(f"rho must be finite and > 0, got {rho}")
-    jf, jg = np.atleast_2d(np.asarray(jf, float)), np.atleast_2d(np.asarray(jg, float))
+    validate.positive(rho, "rho")
+    jf = np.atleast_2d(validate.array(jf, "J_f", finite=False))
+    jg = np.atleast_2d(validate.array(jg, "J_g", finite=False))
+    if jf.ndim != 2 or jg.ndim != 2:
+        raise ValueError(f"J_f {jf.shape} and J_g {jg.shape} must be matrices")
     if jf.shape[1] != jg.shape[0] or jf.shape[0] != jg.shape[1]:
         raise ValueError(f"J_f {jf.shape} and J_g {jg.shape} do not compose to a square matrix")
     if not (np.all(np.isfinite(jf)) and np.all(np.isfinite(jg))):
@@ -319,8 +319,8 @@ def largest_stable_rho(jf: Any, jg: Any) -> float:
     In 1-D: 2 / (f′·g′). Zero when some Re μ ≤ 0 (a derivative of the wrong sign): then no
     scale factor makes the stable pattern attract.
     """
+    iteration_matrix(1.0, jf, jg)  # validates shapes and values before they are multiplied
     product = np.atleast_2d(np.asarray(jf, float)) @ np.atleast_2d(np.asarray(jg, float))
-    iteration_matrix(1.0, jf, jg)  # validates shapes and values
     mu = np.linalg.eigvals(product)
     if np.any(mu.real <= 0):
         return 0.0

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from course_lib import nfq, paths
+from course_lib import nfq, paths, validate
 from course_lib.cells.jaco_env import JacoGraspEnv, PredictorCost, check_heights, within_heights
 from course_lib.success import SuccessPredictor, load_predictor
 
@@ -122,6 +122,7 @@ def run_src(
     Stops safely (no grasp) when the bowl leaves the hand camera ('lost') or after
     ``max_steps`` control periods ('timeout').
     """
+    max_steps = validate.count(max_steps, "max_steps")
     obs = cell.reset(tool_xyz=tool_xyz, bowl_xy=bowl_xy)
     hand, tool = [], []
     for step in range(max_steps + 1):
@@ -168,6 +169,8 @@ def start_poses(
 ) -> list[np.ndarray]:
     """``n`` start poses as LR §VI-C (uniform over the area at start height) whose first hand
     image shows the bowl inside the activation area |ι_i^H| ≤ ``activation`` (LR §IV-A)."""
+    n = validate.count(n, "n", low=1)
+    validate.real(activation, "activation", low=0.0, high=1.0, open_low=True)
     cfg = cell.config
     lo, hi = cfg.area_low, cfg.area_high
     poses: list[np.ndarray] = []
@@ -212,6 +215,7 @@ def evaluate(
     progress: Callable | None = None,
 ) -> Evaluation:
     """Run the SRC from each (tool_xyz, bowl_xy); LR §VI-C aborts a policy at its first failure."""
+    validate.count(max_steps, "max_steps")
     out = Evaluation()
     for tool, bowl in progress(starts) if progress else starts:
         run = run_src(cell, controller, tool, bowl, max_steps)

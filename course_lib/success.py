@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from course_lib import artifacts
+from course_lib import artifacts, validate
 from course_lib.nets import RpropConfig, mlp, predict, train_rprop
 
 
@@ -38,29 +38,26 @@ class SuccessConfig:
     seed: int = 0  # initial weights
 
     def __post_init__(self) -> None:
-        if self.hidden < 1:
-            raise ValueError(f"hidden must be ≥ 1, got {self.hidden}")
-        if self.epochs < 1:
-            raise ValueError(f"epochs must be ≥ 1, got {self.epochs}")
-        if self.ensemble < 1:
-            raise ValueError(f"ensemble must be ≥ 1, got {self.ensemble}")
-        if not 0.0 < self.threshold < 1.0:
-            raise ValueError(f"threshold must lie in (0, 1), got {self.threshold}")
-        if not self.step_cost > 0.0:
-            raise ValueError(f"step_cost must be > 0, got {self.step_cost}")
-        if self.samples < 2 or self.heldout < 0:
-            raise ValueError(f"samples must be ≥ 2 and heldout ≥ 0, got {self.samples}")
+        for name in ("hidden", "epochs", "ensemble"):
+            validate.count(getattr(self, name), name, low=1)
+        validate.real(self.threshold, "threshold", low=0.0, high=1.0, open_low=True, open_high=True)
+        validate.positive(self.step_cost, "step_cost")
+        validate.count(self.samples, "samples", low=2)
+        validate.count(self.heldout, "heldout")
+        validate.count(self.seed, "seed")
 
 
 def cost(sigma: np.ndarray | float, threshold: float = 0.95, step_cost: float = 0.01):
     """LR §VI-A: c(s') = 0 where σ ≥ θ, else ``step_cost`` (elementwise)."""
-    s = np.asarray(sigma, dtype=float)
+    s = validate.array(sigma, "sigma")
+    validate.real(threshold, "threshold", low=0.0, high=1.0, open_low=True)
+    validate.positive(step_cost, "step_cost")
     c = np.where(s >= threshold, 0.0, step_cost)
     return float(c) if c.ndim == 0 else c
 
 
 def _points(points: np.ndarray | Iterable[float]) -> np.ndarray:
-    p = np.asarray(points, dtype=float)
+    p = validate.array(points, "points", finite=False)
     p = p.reshape(1, -1) if p.ndim == 1 else p
     if p.ndim != 2 or p.shape[1] != 2:
         raise ValueError(f"points must be (ι_x, ι_y) pairs, got shape {np.shape(points)}")
@@ -160,9 +157,10 @@ def precision_recall(sigma: np.ndarray, success: np.ndarray, threshold: float) -
     Precision: of the points predicted successful, the fraction that really succeeded (NaN if
     none is predicted); recall: of the real successes, the fraction predicted (NaN if none).
     """
-    s, y = np.asarray(sigma, float).reshape(-1), np.asarray(success, bool).reshape(-1)
+    s, y = validate.array(sigma, "sigma").reshape(-1), np.asarray(success, bool).reshape(-1)
     if len(s) != len(y):
         raise ValueError(f"sigma has {len(s)} values, success {len(y)}")
+    validate.real(threshold, "threshold")
     hit = s >= threshold
     precision = float(np.mean(y[hit])) if hit.any() else float("nan")
     recall = float(np.mean(hit[y])) if y.any() else float("nan")
@@ -171,13 +169,16 @@ def precision_recall(sigma: np.ndarray, success: np.ndarray, threshold: float) -
 
 def accuracy(sigma: np.ndarray, success: np.ndarray, cut: float = 0.5) -> float:
     """Fraction of outcomes the rule σ ≥ ``cut`` gets right."""
-    s, y = np.asarray(sigma, float).reshape(-1), np.asarray(success, bool).reshape(-1)
+    s, y = validate.array(sigma, "sigma").reshape(-1), np.asarray(success, bool).reshape(-1)
+    if len(s) != len(y):
+        raise ValueError(f"sigma has {len(s)} values, success {len(y)}")
+    validate.real(cut, "cut")
     return float(np.mean((s >= cut) == y))
 
 
 def success_map(predictor: Callable[[np.ndarray], np.ndarray], n: int = 81) -> tuple:
     """σ on an n × n grid over the normalised hand image (LR Fig. 3): (ι_x axis, ι_y axis, σ)."""
-    axis = np.linspace(-1.0, 1.0, n)
+    axis = np.linspace(-1.0, 1.0, validate.count(n, "n", low=2))
     gx, gy = np.meshgrid(axis, axis)
     sigma = np.asarray(predictor(np.column_stack([gx.ravel(), gy.ravel()]))).reshape(n, n)
     return axis, axis, sigma
@@ -249,8 +250,11 @@ def collect_grasp_tests(
     (they give no point). Uniform offsets cover the image up to its borders; physics decides
     each label.
     """
-    if n < 1:
-        raise ValueError(f"n must be ≥ 1, got {n}")
+    n = validate.count(n, "n", low=1)
+    window = validate.reals(window, "window", 2, low=0.0)
+    lo_h, hi_h = validate.reals(heights, "heights", 2, low=0.0, open_low=True)
+    if not lo_h <= hi_h:
+        raise ValueError(f"heights must be (low, high) with low ≤ high, got {heights}")
     cfg = cell.config
     lo, hi = cfg.area_low, cfg.area_high
     rows: list[tuple] = []

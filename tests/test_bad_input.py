@@ -483,3 +483,160 @@ def test_a_pickled_array_is_refused(tmp_path):
     path = _copy_with(tmp_path, paths.DATA / "jaco_success_map.npz", pickled)
     with raises(ArtifactError, str(path)):
         _loaders()["grasp map"](path)
+
+
+# ---------------------------------------------------------------- servo and the toy worlds
+
+
+def test_recursive_motion_accepts_numpy_tolerances():
+    from course_lib import servo
+
+    run = servo.recursive_motion(lambda s: -s, lambda x: x, [1.0], tol=np.float32(1e-6))
+    assert run.converged
+
+
+@FAST
+@given(st.one_of(non_finite, st.floats(max_value=0.0), st.text(max_size=3), st.booleans()))
+def test_recursive_motion_tol_must_be_a_positive_number(tol):
+    from course_lib import servo
+
+    with raises(ValueError, "tol"):
+        servo.recursive_motion(lambda s: -s, lambda x: x, [1.0], tol=tol)
+
+
+@FAST
+@given(st.one_of(non_finite, non_integral, st.booleans(), st.integers(max_value=-1)))
+def test_recursive_motion_max_steps_must_be_a_count(max_steps):
+    from course_lib import servo
+
+    with raises(ValueError, "max_steps"):
+        servo.recursive_motion(lambda s: -s, lambda x: x, [1.0], max_steps=max_steps)
+
+
+def test_a_motion_of_the_wrong_size_is_blamed_on_the_mapping():
+    from course_lib import servo
+
+    with raises(ValueError, "mapping returned a motion of 2 entries for a start of 1"):
+        servo.recursive_motion(lambda s: np.array([-s[0], 0.0]), lambda x: x, [1.0])
+
+
+def test_largest_stable_rho_validates_before_it_multiplies():
+    from course_lib import servo
+
+    with raises(ValueError, "J_f (2, 3) and J_g (2, 3)"):
+        servo.largest_stable_rho(np.ones((2, 3)), np.ones((2, 3)))
+    with raises(validate.ArgumentTypeError, "J_f"):
+        servo.largest_stable_rho([["a"]], [[1.0]])
+
+
+@pytest.mark.parametrize(
+    "make,name",
+    [
+        (lambda s: s.StepRule(rho=math.nan), "rho"),
+        (lambda s: s.StepRule(caps=(math.inf,), parts=((0,),)), "caps[0]"),
+        (lambda s: s.StepRule(caps=(1.0,), parts=((0.5,),)), "parts[0]"),
+        (lambda s: s.as_vector("1.0", "start"), "start"),
+    ],
+)
+def test_servo_fields(make, name):
+    from course_lib import servo
+
+    with raises(ValueError, name):
+        make(servo)
+
+
+@pytest.mark.parametrize(
+    "make,name",
+    [
+        (lambda m: m.PanCamera(focal="400"), "focal"),
+        (lambda m: m.PanCamera(noise=math.nan), "noise"),
+        (lambda m: m.PanCamera(bearing=math.nan), "bearing"),
+        (lambda m: m.PlanarCamera(work_range=(0.08, math.nan)), "work_range[1]"),
+        (lambda m: m.FitConfig(hidden=2.5), "hidden"),
+        (lambda m: m.FitConfig(iterations=math.nan), "iterations"),
+        (lambda m: m.PanCamera().samples(2.0, np.random.default_rng(0)), "k"),
+    ],
+)
+def test_mapping_world_fields(make, name):
+    from course_lib import mapping1d
+
+    with raises(ValueError, name):
+        make(mapping1d)
+
+
+# ---------------------------------------------------------------- LR configs and helpers
+
+
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("hidden", 30.5),
+        ("epochs", math.nan),
+        ("ensemble", True),
+        ("threshold", math.nan),
+        ("step_cost", math.inf),
+        ("samples", 1),
+        ("seed", -1),
+    ],
+)
+def test_success_config_fields(field, value):
+    from course_lib.success import SuccessConfig
+
+    with raises(ValueError, field):
+        SuccessConfig(**{field: value})
+
+
+def test_success_helpers():
+    from course_lib import success
+
+    with raises(ValueError, "step_cost"):
+        success.cost(0.5, step_cost=math.nan)
+    with raises(validate.ArgumentTypeError, "points"):
+        success._points([["a", "b"]])
+    with raises(ValueError, "sigma has 2 values, success 3"):
+        success.accuracy([0.1, 0.9], [True, False, True])
+    with raises(ValueError, "n"):
+        success.success_map(lambda p: np.zeros(len(p)), n=2.5)
+
+
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("n_pairs", 100.5),
+        ("hidden", (20, 2.5)),
+        ("epochs", math.nan),
+        ("height", math.nan),
+        ("area", (0.3, math.nan)),
+        ("rows", 2.0),
+        ("hold_offset", (math.nan, 0.0)),
+        ("settle_tolerance", math.inf),
+        ("max_move_time", math.nan),
+    ],
+)
+def test_lrc_config_fields(field, value):
+    from course_lib.lrc import LRCConfig
+
+    with raises(ValueError, field):
+        LRCConfig(**{field: value})
+
+
+@pytest.mark.parametrize(
+    "make,name",
+    [
+        (lambda c: c.CombinedConfig(max_time=math.nan), "max_time"),
+        (lambda c: c.CombinedConfig(activation=math.nan), "activation"),
+        (lambda c: c.CombinedConfig(settle_first="no"), "settle_first"),
+        (lambda c: c.Turntable(radius=math.nan), "radius"),
+        (lambda c: c.Turntable(radius=0.05, phase=math.inf), "phase"),
+        (lambda c: c.ImageNoise(sigma=math.nan), "sigma"),
+        (lambda c: c.error_axes(2.5), "n_directions"),
+        (lambda c: c.success_interval(2.5, 10), "successes"),
+        (lambda c: c.success_interval(5, 3), "trials"),
+        (lambda c: c.largest_safe_error([1.0, 2.0], [1.0, 1.0], level=math.nan), "level"),
+    ],
+)
+def test_combined_fields(make, name):
+    from course_lib import combined
+
+    with raises(ValueError, name):
+        make(combined)
