@@ -845,23 +845,69 @@ class GraspMap:
             )
 
 
-def grasp_map(cell: JacoCell, x, y, bowl_xy=(0.0, 0.0), height=None, progress=None) -> GraspMap:
+def grasp_tests(
+    cell: JacoCell, tools, bowls, workers: int | None = 1, progress=None
+) -> list[tuple[np.ndarray | None, GraspOutcome]]:
+    """A grasp test from each start (tool xyz, bowl xy), each from a fresh reset: per start the
+    hand-camera point at the start (None: bowl not seen) and the outcome.
+
+    The tests are independent, so ``workers`` > 1 (None: :func:`course_lib.parallel.
+    default_workers`) runs them on spawned processes, each with a cell of this one's config;
+    a reset leaves nothing of the previous test, so the outcomes are the serial ones.
+    ``progress`` wraps the stream of results (e.g. tqdm; called with ``total=``).
+    """
+    from course_lib import parallel
+
+    starts = [
+        (np.asarray(t, float), np.asarray(b, float)) for t, b in zip(tools, bowls, strict=True)
+    ]
+    workers = parallel.default_workers() if workers is None else workers
+    if workers == 1:
+        wrap = progress or (lambda results, **_: results)
+        return list(wrap((_grasp_from(cell, *s) for s in starts), total=len(starts)))
+    return parallel.map_ordered(
+        _worker_grasp_test,
+        starts,
+        workers,
+        initializer=_open_worker_cell,
+        initargs=(cell.config, cell.render_table),
+        chunksize=max(1, len(starts) // (8 * workers)),
+        progress=progress,
+    )
+
+
+def _grasp_from(cell: JacoCell, tool, bowl) -> tuple[np.ndarray | None, GraspOutcome]:
+    obs = cell.reset(tool_xyz=tool, bowl_xy=bowl)
+    return obs.hand, cell.grasp_test()
+
+
+_WORKER_CELL: JacoCell | None = None  # the cell of a grasp_tests worker process
+
+
+def _open_worker_cell(config: JacoConfig, render_table: bool) -> None:
+    global _WORKER_CELL
+    _WORKER_CELL = JacoCell(config, render_table)
+
+
+def _worker_grasp_test(start) -> tuple[np.ndarray | None, GraspOutcome]:
+    return _grasp_from(_WORKER_CELL, *start)
+
+
+def grasp_map(
+    cell: JacoCell, x, y, bowl_xy=(0.0, 0.0), height=None, progress=None, workers: int | None = 1
+) -> GraspMap:
     """Run a grasp test from every tool position (bowl + (x_j, y_i), height), each from a fresh
-    reset. ``progress`` wraps the iterable of rows (e.g. tqdm)."""
+    reset (:func:`grasp_tests`, on ``workers`` processes). ``progress`` wraps the results."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     bowl = np.asarray(bowl_xy, float)
     height = cell.config.start_height if height is None else float(height)
-    success = np.zeros((len(y), len(x)), bool)
-    lift = np.zeros((len(y), len(x)))
-    hand = np.full((len(y), len(x), 2), np.nan)
-    rows = range(len(y)) if progress is None else progress(range(len(y)))
-    for i in rows:
-        for j in range(len(x)):
-            obs = cell.reset(tool_xyz=(bowl[0] + x[j], bowl[1] + y[i], height), bowl_xy=bowl)
-            if obs.hand is not None:
-                hand[i, j] = obs.hand
-            outcome = cell.grasp_test()
-            success[i, j], lift[i, j] = outcome.success, outcome.lift
+    tools = [(bowl[0] + xj, bowl[1] + yi, height) for yi in y for xj in x]
+    results = grasp_tests(cell, tools, [bowl] * len(tools), workers, progress)
+    shape = (len(y), len(x))
+    success = np.array([r[1].success for r in results], bool).reshape(shape)
+    lift = np.array([r[1].lift for r in results], float).reshape(shape)
+    nan = np.full(2, np.nan)
+    hand = np.array([nan if r[0] is None else r[0] for r in results], float).reshape(*shape, 2)
     return GraspMap(x, y, success, lift, hand, bowl, height)
 
 

@@ -15,7 +15,7 @@ from scipy import ndimage
 from tqdm import tqdm
 
 from course_lib import paths
-from course_lib.cells.jaco import GraspMap, JacoCell, grasp_map
+from course_lib.cells.jaco import GraspMap, JacoCell, grasp_map, grasp_tests
 from course_lib.report import Report
 
 MAP_FILE = paths.DATA / "jaco_success_map.npz"
@@ -52,21 +52,31 @@ def border_mask(success: np.ndarray) -> np.ndarray:
     return grown != shrunk
 
 
-def stability(cell: JacoCell, gm: GraspMap, rng: np.random.Generator, n: int) -> dict:
-    """Retest ``n`` random grid points from a start moved PERTURB m in a random direction."""
+def stability(
+    cell: JacoCell, gm: GraspMap, rng: np.random.Generator, n: int, workers: int | None = None
+) -> dict:
+    """Retest ``n`` random grid points from a start moved PERTURB m in a random direction
+    (the draws first, in the serial order; the tests on ``workers`` processes)."""
     border = border_mask(gm.success)
     picks = rng.choice(gm.success.size, size=min(n, gm.success.size), replace=False)
-    same = {"interior": [], "border": []}
-    for flat in tqdm(picks, desc="perturbed", file=sys.stderr):
+    cells, tools = [], []
+    for flat in picks:
         i, j = np.unravel_index(flat, gm.success.shape)
         angle = rng.uniform(0, 2 * np.pi)
         dx, dy = PERTURB * np.cos(angle), PERTURB * np.sin(angle)
         tool = (gm.bowl_xy[0] + gm.x[j] + dx, gm.bowl_xy[1] + gm.y[i] + dy, gm.height)
-        tool = np.clip(tool, cell.config.area_low, cell.config.area_high)
-        cell.reset(tool_xyz=tool, bowl_xy=gm.bowl_xy)
-        agrees = cell.grasp_test().success == gm.success[i, j]
+        tools.append(np.clip(tool, cell.config.area_low, cell.config.area_high))
+        cells.append((i, j))
+    results = grasp_tests(cell, tools, [gm.bowl_xy] * len(tools), workers, _progress("perturbed"))
+    same = {"interior": [], "border": []}
+    for (i, j), (_, outcome) in zip(cells, results, strict=True):
+        agrees = outcome.success == gm.success[i, j]
         same["border" if border[i, j] else "interior"].append(agrees)
     return {k: (float(np.mean(v)) if v else float("nan"), len(v)) for k, v in same.items()}
+
+
+def _progress(desc: str):
+    return lambda results, **kw: tqdm(results, desc=desc, file=sys.stderr, **kw)
 
 
 def plot_map(gm: GraspMap, wall_radius=(0.061, 0.065)):
@@ -102,9 +112,7 @@ def run(seed: int, report: Report) -> dict:
     y = np.arange(-HALF[1], HALF[1] + 1e-9, STEP)
     with JacoCell(render_table=False) as cell:
         cfg = cell.config
-        gm = grasp_map(
-            cell, x, y, progress=lambda r: tqdm(r, desc="grasp map rows", file=sys.stderr)
-        )
+        gm = grasp_map(cell, x, y, progress=_progress("grasp map"), workers=None)
         saved = report.artifact(MAP_FILE.name)
         gm.save(saved)
         repeat = []
