@@ -118,3 +118,36 @@ def test_reduced_wh_on_a_local_ray_with_two_seeds(tmp_path):
     per_seed = agg["sections"]["wh"]["figures"]["train_rms_percent"]["values"]
     assert per_seed["0"] != per_seed["1"]  # the seeds ran different draws
     assert (tmp_path / "sweep_wh.md").exists() and (tmp_path / "summary.json").exists()
+
+
+def test_lr_runs_each_seed_end_to_end_on_a_reduced_protocol(tmp_path):
+    """lr-combined at seed k hands over to the SRC that lr-src trained at seed k."""
+    from course_lib import lrc, nets, nfq, success
+    from course_lib.reproduce import lr_combined, lr_src
+
+    src_protocol = lr_src.SRCProtocol(
+        predictor=success.SuccessConfig(ensemble=2, samples=8, heldout=4, epochs=20),
+        nfq=nfq.NFQConfig(
+            episodes=2, offline_updates=1, max_steps=5, keep_policies=2, hint_to_goal=5,
+            fresh_fit=True, rprop=nets.RpropConfig(epochs=5),
+        ),
+        selection_starts=1, displaced=(0.05,), displaced_starts=1, final_bowls=(0.0,),
+        final_starts=1, map_dx=(-0.03, 0.03), map_dy=(-0.03, 0.03), map_bowls=(0.0,),
+        selected_from=2,
+        threads=1,
+    )  # fmt: skip
+    options = {
+        "lr-src": {"protocol": src_protocol},
+        "lr-combined": {
+            "protocol": lr_combined.REDUCED,
+            "lrc_config": lrc.LRCConfig(n_pairs=20, epochs=5, rows=2),
+        },
+    }
+    r = sweep.run_seed("lr", 5, tmp_path, options=options)
+    assert r.ok, r.error
+    artifacts = tmp_path / "seed-5" / "artifacts"
+    assert str(artifacts) in r.figures["lr-combined"]["src_kind"]
+    saved = json.loads((artifacts / "lr_combined_results.json").read_text())
+    assert saved["seed"] == 5 and saved["short_range_sha256"]
+    agg = sweep.aggregate("lr", [r])
+    assert set(agg["sections"]) == {"lr-src", "lr-combined"}
