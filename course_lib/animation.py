@@ -136,7 +136,7 @@ class Clip:
 
     html: str
     frames: tuple[int, ...]  # recorded frame (or update) indices, in playing order
-    seconds: float  # wall time spent rendering and encoding
+    seconds: float  # wall time spent rendering (MuJoCo, matplotlib) and encoding
     animation: mpl_animation.FuncAnimation
     fps: float
 
@@ -249,6 +249,7 @@ class Curve:
     title: str = ""
     log: bool = False
     goal: float | None = None  # a horizontal line, e.g. a threshold
+    steps: bool = False  # against the frame index ("step") instead of the simulated time
 
 
 def _render(recording: Recorder, views: Sequence[CameraView], shown: np.ndarray):
@@ -272,6 +273,59 @@ def _render(recording: Recorder, views: Sequence[CameraView], shown: np.ndarray)
     return images, found
 
 
+def _points(points: np.ndarray | None) -> np.ndarray:
+    pts = np.empty((0, 2)) if points is None else np.asarray(points, float).reshape(-1, 2)
+    return pts[np.all(np.isfinite(pts), axis=1)]
+
+
+def _camera_panel(ax, view: CameraView, image: np.ndarray, points: np.ndarray | None):
+    """Draw one camera image with its reference rings and detected points (crosses)."""
+    im = ax.imshow(image, interpolation="nearest")
+    ax.set_title(view.title or view.camera, fontsize=8)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    if view.reference is not None:
+        ax.scatter(*view.reference.T, s=60, facecolors="none", edgecolors="cyan", lw=1.2)
+    dots = ax.scatter(*_points(points).T, marker="+", s=50, c="yellow", lw=1.2)
+    ax.set_xlim(-0.5, view.width - 0.5)
+    ax.set_ylim(view.height - 0.5, -0.5)
+    return im, dots
+
+
+def frame_strip(
+    recording: Recorder,
+    views: Sequence[CameraView],
+    frames: Sequence[int],
+    labels: Sequence[str] | None = None,
+    panel_inches: float = 2.4,
+) -> Figure:
+    """Chosen recorded frames as a static figure: one row per view, one column per frame
+    (cyan rings: the reference; yellow crosses: what the detector found)."""
+    n = len(recording)
+    shown = np.asarray(frames, dtype=int).reshape(-1)
+    if not len(shown) or shown.min() < 0 or shown.max() >= n:
+        raise ValueError(f"frames must be indices of the {n} recorded frames, got {list(frames)}")
+    if labels is not None and len(labels) != len(shown):
+        raise ValueError(f"labels must name each of the {len(shown)} frames")
+    if not views:
+        raise ValueError("give at least one view")
+    images, found = _render(recording, views, shown)
+    t = recording.times()
+    fig, axes = plt.subplots(
+        len(views),
+        len(shown),
+        squeeze=False,
+        figsize=(panel_inches * len(shown), panel_inches * 0.8 * len(views)),
+    )
+    for r, v in enumerate(views):
+        for c, i in enumerate(shown):
+            _camera_panel(axes[r, c], v, images[r][c], found[r][c])
+            label = f"t = {t[i]:.1f} s" if labels is None else labels[c]
+            axes[r, c].set_title(f"{v.title or v.camera}, {label}", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
 def animate_run(
     recording: Recorder,
     views: Sequence[CameraView],
@@ -287,6 +341,7 @@ def animate_run(
 
     ``caption(frame)`` titles each frame (default: the simulated time).
     """
+    t0 = time.perf_counter()
     n = len(recording)
     shown = frame_indices(n, max_frames)
     if not views and not curves:
@@ -307,29 +362,22 @@ def animate_run(
     axes = axes[0]
     artists = []
     for ax, v, imgs, feats in zip(axes, views, images, found, strict=False):
-        im = ax.imshow(imgs[0], interpolation="nearest")
-        ax.set_title(v.title or v.camera, fontsize=8)
-        ax.set_xticks([])
-        ax.set_yticks([])
-        if v.reference is not None:
-            ax.scatter(*v.reference.T, s=60, facecolors="none", edgecolors="cyan", lw=1.2)
-        dots = ax.scatter([], [], marker="+", s=50, c="yellow", lw=1.2)
-        ax.set_xlim(-0.5, v.width - 0.5)
-        ax.set_ylim(v.height - 0.5, -0.5)
+        im, dots = _camera_panel(ax, v, imgs[0], feats[0])
         artists.append((im, dots, imgs, feats))
     markers = []
     for ax, c, y in zip(axes[len(views) :], curves, series, strict=True):
-        ax.plot(t, y, lw=1, c="C0")
+        x = np.arange(n) if c.steps else t
+        ax.plot(x, y, lw=1, c="C0")
         if c.goal is not None:
             ax.axhline(c.goal, c="grey", ls="--", lw=0.8)
         if c.log:
             ax.set_yscale("log")
-        ax.set_xlabel("time (s)", fontsize=8)
+        ax.set_xlabel("step" if c.steps else "time (s)", fontsize=8)
         ax.set_ylabel(c.ylabel, fontsize=8)
         ax.set_title(c.title, fontsize=8)
         ax.tick_params(labelsize=7)
-        (mark,) = ax.plot([t[0]], [y[0]], "o", c="C3", ms=5)
-        markers.append((mark, y))
+        (mark,) = ax.plot([x[0]], [y[0]], "o", c="C3", ms=5)
+        markers.append((mark, x, y))
     title = fig.suptitle("", fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.9))
 
@@ -337,15 +385,15 @@ def animate_run(
         i = int(shown[k])
         for im, dots, imgs, feats in artists:
             im.set_data(imgs[k])
-            pts = feats[k]
-            pts = np.empty((0, 2)) if pts is None else np.asarray(pts, float).reshape(-1, 2)
-            dots.set_offsets(pts[np.all(np.isfinite(pts), axis=1)])
-        for mark, y in markers:
-            mark.set_data([t[i]], [y[i]])
+            dots.set_offsets(_points(feats[k]))
+        for mark, x, y in markers:
+            mark.set_data([x[i]], [y[i]])
         frame = recording.frames[i]
         title.set_text(caption(frame) if caption else f"t = {t[i]:.1f} s")
 
-    return animate(fig, update, len(shown), fps=fps, max_bytes=max_bytes, frames=shown)
+    clip = animate(fig, update, len(shown), fps=fps, max_bytes=max_bytes, frames=shown)
+    clip.seconds = time.perf_counter() - t0  # rendering the frames included
+    return clip
 
 
 # ---------------------------------------------------------------- the cells' panels
