@@ -158,8 +158,9 @@ def time_limit(seconds: float | None) -> Iterator[None]:
 
 
 def _run_case(func: Callable, case: Case, compare: Callable[[Any, Any], bool]) -> CaseResult:
+    limit = case_timeout()  # outside the try: a bad setting is the grader's error
     try:
-        with time_limit(case_timeout()):
+        with time_limit(limit):
             received = func(*case.args, **case.kwargs)
     except CaseTimeout as exc:
         return CaseResult(case, FAILED, message=str(exc))
@@ -288,10 +289,11 @@ def verdicts(results: dict[str, CheckResult] | None = None) -> dict[str, dict]:
     first failing case."""
     out = {}
     for key, result in (RESULTS if results is None else results).items():
-        bad = next((c for c in result.cases if c.status != PASSED), None)
+        failing = [(i, c) for i, c in enumerate(result.cases, 1) if c.status != PASSED]
         where = ""
-        if bad is not None:
-            label = bad.case.label or f"case {result.cases.index(bad) + 1}"
+        if failing:
+            i, bad = failing[0]
+            label = bad.case.label or f"case {i}"
             where = f"{label}: {bad.message or 'received ' + _short(bad.received)}"
         out[key] = {
             "status": result.status,

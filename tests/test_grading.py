@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from course_lib import grading
 from course_lib.grading import FAILED, NOT_IMPLEMENTED, PASSED, Case
@@ -59,3 +60,38 @@ def test_summary_asserts():
 def test_relative_error():
     cmp = grading.relative_error(0.05)
     assert cmp(1.04, 1.0) and not cmp(1.06, 1.0) and not cmp(float("nan"), 1.0)
+
+
+def test_case_timeout_fails_the_case_and_stops(monkeypatch):
+    def loops(x):
+        while True:
+            try:
+                pass
+            except Exception:  # a student's catch-all must not swallow the time limit
+                pass
+
+    monkeypatch.setenv(grading.CASE_TIMEOUT_ENV, "0.2")
+    result = grading.check_function("square", loops, CASES, quiet=True)
+    assert result.status == FAILED and len(result.cases) == 1
+    assert result.cases[0].message == "timed out after 0.2 s"
+    assert grading.check_function("square", lambda x: x**2, CASES, quiet=True).passed
+    monkeypatch.setenv(grading.CASE_TIMEOUT_ENV, "soon")
+    with pytest.raises(ValueError, match=grading.CASE_TIMEOUT_ENV):
+        grading.check_function("square", lambda x: x**2, CASES, quiet=True)
+
+
+def test_registered_checks_record_their_last_verdict(monkeypatch):
+    monkeypatch.setattr(grading, "EXERCISES", {})
+    monkeypatch.setattr(grading, "RESULTS", {})
+
+    @grading.exercise("99", reference=lambda: lambda x: x**2, wrong=[lambda: lambda x: x])
+    def check_square(answer, quiet=True):
+        return grading.check_function("square", answer, CASES, quiet=quiet)
+
+    check_square(lambda x: x)
+    check_square(lambda x: x**2)
+    assert grading.verdicts() == {
+        "99.check_square": {"status": PASSED, "cases_passed": 2, "cases": 2, "failing_case": ""}
+    }
+    check_square(lambda x: x * 2)
+    assert grading.verdicts()["99.check_square"]["failing_case"].startswith("case 2: received")
