@@ -4,7 +4,9 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
-export MPLBACKEND ?= Agg
+# matplotlib's headless backend belongs to the tests and reproduce only: set per recipe, so that
+# make lab's kernels draw inline figures.
+LAB_ARGS ?= notebooks/
 
 .PHONY: test reproduce lab release clean-venv
 
@@ -19,15 +21,15 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(PY) -m course_lib release --check
-	$(PY) -m pytest -n 2 --nbmake --nbmake-timeout=300 tests notebooks solutions
+	MPLBACKEND=Agg $(PY) -m pytest -n 2 --nbmake --nbmake-timeout=300 tests notebooks solutions
 
 ## make reproduce: the papers' protocols at full size; report under reports/
 reproduce: $(STAMP)
-	$(PY) -m course_lib reproduce all
+	MPLBACKEND=Agg $(PY) -m course_lib reproduce all
 
-## make lab: open the course in JupyterLab
+## make lab: open the course in JupyterLab (inline figures even if the shell exports MPLBACKEND)
 lab: $(STAMP)
-	$(VENV)/bin/jupyter lab notebooks/
+	env -u MPLBACKEND $(VENV)/bin/jupyter lab $(LAB_ARGS)
 
 ## make release: regenerate notebooks/ from solutions/
 release: $(STAMP)
