@@ -8,7 +8,7 @@ export MUJOCO_GL ?= egl
 # make lab's kernels draw inline figures.
 LAB_ARGS ?= notebooks/
 
-.PHONY: test reproduce lab release clean-venv
+.PHONY: test test-browser reproduce lab release clean-venv
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -26,6 +26,10 @@ test: $(STAMP)
 ## make reproduce: the papers' protocols at full size; report under reports/
 reproduce: $(STAMP)
 	MPLBACKEND=Agg $(PY) -m course_lib reproduce all
+
+## make test-browser: run two chapters in headless Chromium through make lab's JupyterLab
+test-browser: $(STAMP)
+	MPLBACKEND=Agg $(PY) -m pytest -p no:cacheprovider tests_browser
 
 ## make lab: open the course in JupyterLab (inline figures even if the shell exports MPLBACKEND)
 lab: $(STAMP)
