@@ -12,10 +12,10 @@ SOLUTION = '''def f(x):
     ### BEGIN SOLUTION
     return x**2
     ### END SOLUTION'''
-CHECK = '''r1 = ch09.check_square(f)
+CHECK = """r1 = ch09.check_square(f)
 ### BEGIN HIDDEN TESTS
 assert r1.passed
-### END HIDDEN TESTS'''
+### END HIDDEN TESTS"""
 
 
 def _nb(tmp_path):
@@ -91,3 +91,64 @@ def test_committed_notebooks_carry_no_outputs():
 def test_every_solution_has_a_student_version():
     sols = {p.name for p in paths.solutions().glob("*.ipynb")}
     assert sols == {p.name for p in paths.notebooks().glob("*.ipynb")}
+
+
+def _cells(*sources):
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell(s) for s in sources]
+    return nb
+
+
+def test_mark_writes_nbgrader_metadata_and_keeps_points():
+    nb = _cells("import numpy as np", SOLUTION, CHECK)
+    nb.cells[2].metadata["nbgrader"] = {"points": 3}
+    release.mark(nb)
+    assert "nbgrader" not in nb.cells[0].metadata
+    sol, grade = nb.cells[1].metadata.nbgrader, nb.cells[2].metadata.nbgrader
+    assert sol["solution"] and not sol["grade"] and sol["grade_id"] == "answer_f"
+    assert grade["grade"] and grade["locked"] and not grade["solution"]
+    assert grade["grade_id"] == "ch09_check_square" and grade["points"] == 3.0
+    assert release.exercise_key(grade["grade_id"]) == "09.check_square"
+
+
+@pytest.mark.parametrize(
+    "sources, message",
+    [
+        ((SOLUTION + "\n" + CHECK,), "split them"),
+        (("r1 = ch09.check_square(f)",), "no hidden test"),
+        (("### BEGIN HIDDEN TESTS\nassert True\n### END HIDDEN TESTS",), "outside"),
+        ((CHECK, CHECK), "repeat"),
+        (("r1 = ch09.check_a(f)\nr2 = ch09.check_b(f)",), "2 checks"),
+    ],
+)
+def test_mark_refuses_what_nbgrader_would_not_grade(sources, message):
+    with pytest.raises(release.ReleaseError, match=message):
+        release.mark(_cells(*sources))
+
+
+def test_checksum_is_nbgraders():
+    from nbgrader.utils import compute_checksum
+
+    student = release.student_version(_cells("x = 1", SOLUTION, CHECK))
+    graded = [c for c in student.cells if "nbgrader" in c.metadata]
+    assert len(graded) == 2
+    for cell in graded:
+        assert cell.metadata.nbgrader["checksum"] == compute_checksum(cell)
+    assert student.cells[1].metadata == {
+        "deletable": False,
+        "nbgrader": student.cells[1].metadata.nbgrader,
+    }
+    assert student.cells[2].metadata.editable is False
+
+
+def test_release_check_refuses_an_empty_solutions_folder(tmp_path):
+    (tmp_path / "solutions").mkdir()
+    done = subprocess.run(
+        [sys.executable, "-m", "course_lib", "release", "--check"]
+        + ["--solutions", str(tmp_path / "solutions")],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2 and "solutions: no notebooks" in done.stderr
+    with pytest.raises(ValueError, match="solutions"):
+        release.stale(tmp_path / "missing")
