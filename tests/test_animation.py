@@ -132,6 +132,17 @@ def test_wh_clip_shows_the_chosen_frames_within_the_size_cap(wh_run):
         A.animate_run(rec, [], [A.Curve(run.image_error()[:-1], "short")])
 
 
+def test_frame_strip_shows_each_view_at_each_chosen_frame(wh_run):
+    cell, rec, run, s_ref = wh_run
+    views = A.wh_views(cell, s_ref)[1:]
+    fig = A.frame_strip(rec, views, [0, len(rec) - 1], ["start", "end"])
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles == [f"{v.title}, {x}" for v in views for x in ("start", "end")]
+    plt.close(fig)
+    with pytest.raises(ValueError, match="frames must be indices"):
+        A.frame_strip(rec, views, [len(rec)])
+
+
 class Approach:
     """A stand-in SRC: heads for the bowl's rim zone, grasps when within 5 mm of it."""
 
