@@ -124,9 +124,9 @@ def execute(
     Returns (how it ended, index of the first cell not completed): ``""`` and the last cell's
     index when every cell ran, else :data:`TIMED_OUT` or :data:`KERNEL_DIED`.
     """
-    from jupyter_core.utils import run_sync
     from nbclient import NotebookClient
     from nbclient.exceptions import CellTimeoutError, DeadKernelError
+    from nbclient.util import run_sync
 
     client = NotebookClient(
         nb,

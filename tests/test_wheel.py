@@ -112,3 +112,47 @@ def test_wheel_in_a_fresh_venv(tmp_path):
     # a checkout-only command says so instead of passing on nothing
     check = run(python, "-m", "course_lib", "release", "--check", cwd=elsewhere, check=False)
     assert check.returncode == 2 and "no checkout of the course" in check.stderr, check.stderr
+
+
+def _third_party_imports() -> set[str]:
+    """Top-level modules imported anywhere in course_lib that are neither stdlib nor course_lib."""
+    import ast
+
+    names = set()
+    for path in (ROOT / "course_lib").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split(".")[0])
+    return {n for n in names if n not in sys.stdlib_module_names and n != "course_lib"}
+
+
+def test_dependencies_cover_the_imports_and_the_pins():
+    """Every third-party import is declared (in dependencies or an optional extra), with a lower
+    bound that environment.txt's pin satisfies."""
+    from importlib.metadata import packages_distributions
+
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    extras = [r for group in project.get("optional-dependencies", {}).values() for r in group]
+    declared = {
+        canonicalize_name(Requirement(r).name): Requirement(r)
+        for r in [*project["dependencies"], *extras]
+    }
+    dists = packages_distributions()
+    for module in sorted(_third_party_imports()):
+        owners = {canonicalize_name(d) for d in dists.get(module, [])}
+        assert owners & set(declared), (
+            f"course_lib imports {module} ({owners}): in neither dependencies nor an extra"
+        )
+    pins = {}
+    for line in (ROOT / "environment.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, version = line.split("==")
+            pins[canonicalize_name(name)] = version.strip()
+    for name, req in declared.items():
+        assert name in pins, f"{name} is a dependency but not pinned in environment.txt"
+        assert req.specifier.contains(pins[name]), f"environment.txt's {name} {pins[name]} vs {req}"
