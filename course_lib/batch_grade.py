@@ -37,6 +37,7 @@ DELETED = "check cell deleted"
 TIMED_OUT = "notebook timed out"
 KERNEL_DIED = "kernel died"
 NO_RELEASE = "no released notebook"
+UNREADABLE = "unreadable notebook"
 REPORT_TIMEOUT = 60  # s for the last cell, which reads the verdicts back (after an interrupt too)
 FIELDS = (
     "student",
@@ -174,7 +175,13 @@ def grade_notebook(
 ) -> list[Row]:
     """One row per exercise of ``released`` for one student's submitted notebook."""
     expected = {g.grade_id: g for g in grade_cells(released)}
-    nb = nbformat.read(submission, as_version=4)
+    try:
+        nb = nbformat.read(submission, as_version=4)
+    except Exception as exc:  # a corrupt or foreign file: its rows say so, the run goes on
+        return [
+            Row(student, submission.name, g.key, UNREADABLE, 0.0, g.points, "", str(exc)[:200])
+            for g in expected.values()
+        ]
     cells, present = [], {}
     for cell in nb.cells:
         gid = cell.metadata.get("nbgrader", {}).get("grade_id")

@@ -162,3 +162,16 @@ def test_bad_arguments_are_named(released, tmp_path):
         text=True,
     )
     assert done.returncode == 2 and "grade: submissions:" in done.stderr
+
+
+def test_an_unreadable_submission_is_reported(released, tmp_path):
+    (tmp_path / "sub" / "ivan").mkdir(parents=True)
+    (tmp_path / "sub" / "ivan" / NAME).write_text("{not a notebook")
+    (tmp_path / "sub" / "ivan" / "99_unknown.ipynb").write_text("{}")
+    rows = batch_grade.grade_folder(tmp_path / "sub", release=released, out=tmp_path / "g.csv")
+    got = sorted((r.notebook, r.exercise, r.status) for r in rows)
+    assert got == [
+        (NAME, KEY_2, batch_grade.UNREADABLE),
+        (NAME, KEY_1, batch_grade.UNREADABLE),
+        ("99_unknown.ipynb", "", batch_grade.NO_RELEASE),
+    ]
