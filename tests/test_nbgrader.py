@@ -1,12 +1,11 @@
 """nbgrader (pinned in environment.txt) against the course's release and grader, on two chapters.
 
-``nbgrader generate_assignment`` on ``solutions/`` must give the committed student notebooks,
-and ``nbgrader autograde`` must score a submission as ``course_lib grade`` does: the one wrong
-exercise 0, every other exercise its full points.
+``nbgrader generate_assignment`` on ``solutions/`` must give the committed student notebooks byte
+for byte, and ``nbgrader autograde`` must score a submission as ``course_lib grade`` does: the one
+wrong exercise 0, every other exercise its full points.
 """
 
 import csv
-import json
 import os
 import shutil
 import subprocess
@@ -60,9 +59,8 @@ def _grade_cells(nb):
 
 def test_generate_assignment_gives_the_committed_student_notebooks(course):
     for name in CHAPTERS:
-        theirs = json.loads((course / "release" / "ch" / f"{name}.ipynb").read_text())
-        ours = json.loads((paths.notebooks() / f"{name}.ipynb").read_text())
-        assert theirs == ours, name
+        theirs = (course / "release" / "ch" / f"{name}.ipynb").read_text()
+        assert theirs == (paths.notebooks() / f"{name}.ipynb").read_text(), name  # byte for byte
         nb = nbformat.read(paths.notebooks() / f"{name}.ipynb", as_version=4)
         assert len(_grade_cells(nb)) == 3 + (name.startswith("03"))  # one per exercise
 
