@@ -31,7 +31,6 @@ from course_lib import paths
 from course_lib.grading import CASE_TIMEOUT_ENV
 from course_lib.release import exercise_key
 
-NOT_RUN = "not run"  # the notebook stopped (time limit, dead kernel) before this check
 ERROR = "error"  # the check cell raised before a verdict (e.g. the answer is undefined)
 DELETED = "check cell deleted"
 TIMED_OUT = "notebook timed out"
@@ -182,8 +181,8 @@ def grade_notebook(
             Row(student, submission.name, g.key, UNREADABLE, 0.0, g.points, "", str(exc)[:200])
             for g in expected.values()
         ]
-    cells, present = [], {}
-    for cell in nb.cells:
+    cells, present, origin = [], {}, []  # origin: each cell's index in the submission
+    for i, cell in enumerate(nb.cells):
         gid = cell.metadata.get("nbgrader", {}).get("grade_id")
         if gid in expected and gid not in present:
             g = expected[gid]
@@ -191,16 +190,20 @@ def grade_notebook(
             cells.append(_code(_BEFORE.format(key=g.key)))
             present[gid] = len(cells)
             cells += [cell, _code(_AFTER.format(key=g.key))]
+            origin += [i, i, i]
         else:
             cells.append(cell)
+            origin.append(i)
     marker = f"@@course_lib.grade.{secrets.token_hex(8)}@@"
     nb.cells = [*cells, _code(_REPORT.format(marker=marker))]
     with tempfile.TemporaryDirectory(prefix="course_lib_grade_") as tmp:
         ended, stopped_at = execute(nb, Path(tmp), notebook_timeout, case_timeout)
     verdicts = _read_verdicts(nb.cells[-1], marker) or {}
+    where = f"cell {origin[stopped_at]}" if stopped_at < len(origin) else "the grader's last cell"
+    how = f"ran past {notebook_timeout:g} s" if ended == TIMED_OUT else "killed the kernel"
     rows = []
     for g in expected.values():
-        row = Row(student, submission.name, g.key, NOT_RUN, 0.0, g.points)
+        row = Row(student, submission.name, g.key, ERROR, 0.0, g.points)
         at = present.get(g.grade_id)
         if at is None:
             row.status, row.detail = DELETED, f"no cell with nbgrader grade_id {g.grade_id}"
@@ -209,12 +212,9 @@ def grade_notebook(
             row.status, row.failing_case = v["status"], v["failing_case"]
             row.points = g.points if v["status"] == "passed" else 0.0
             row.detail = f"{v['cases_passed']}/{v['cases']} cases"
-        elif ended and at >= stopped_at:
-            row.status = ended
-            row.detail = f"stopped in cell {stopped_at} (limit {notebook_timeout:g} s)"
         elif ended:
             row.status = ended
-            row.detail = f"stopped in cell {stopped_at}; no verdict could be read back"
+            row.detail = f"{where} {how}" + ("" if at >= stopped_at else "; no verdict read back")
         else:
             row.status = ERROR
             row.detail = _error_of(nb.cells[at]) or "the check gave no verdict"

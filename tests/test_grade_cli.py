@@ -121,6 +121,7 @@ def test_grades_the_synthetic_class(released, tmp_path):
     assert verdict("erin", KEY_1) == ("passed", 1.0)
     assert verdict("erin", KEY_2) == (batch_grade.DELETED, 0.0)
     assert verdict("george", KEY_1) == verdict("george", KEY_2) == (batch_grade.KERNEL_DIED, 0.0)
+    assert rows[("george", KEY_2)]["detail"] == "cell 1 killed the kernel"
     assert verdict("heidi", KEY_1) == ("failed", 0.0) and verdict("heidi", KEY_2) == ("passed", 1.0)
     assert "alice: 2 / 2 points" in stdout and "erin: 1 / 2 points" in stdout
 
@@ -143,6 +144,7 @@ def test_notebook_time_limit_and_student_code_outside_the_grader(released, tmp_p
     with out.open() as f:
         rows = list(csv.DictReader(f))
     assert [(r["status"], r["points"]) for r in rows] == [(batch_grade.TIMED_OUT, "0.0")] * 2
+    assert rows[0]["detail"] == "cell 1 ran past 15 s"
     assert int(pid_file.read_text()) != grader.pid
 
 
