@@ -294,7 +294,8 @@ def verdicts(results: dict[str, CheckResult] | None = None) -> dict[str, dict]:
         if failing:
             i, bad = failing[0]
             label = bad.case.label or f"case {i}"
-            where = f"{label}: {bad.message or 'received ' + _short(bad.received)}"
+            seen = f"expected {_short(bad.case.expected)}, received {_short(bad.received)}"
+            where = f"{label}: {bad.message or seen}"
         out[key] = {
             "status": result.status,
             "cases_passed": sum(c.status == PASSED for c in result.cases),

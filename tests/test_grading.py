@@ -94,4 +94,5 @@ def test_registered_checks_record_their_last_verdict(monkeypatch):
         "99.check_square": {"status": PASSED, "cases_passed": 2, "cases": 2, "failing_case": ""}
     }
     check_square(lambda x: x * 2)
-    assert grading.verdicts()["99.check_square"]["failing_case"].startswith("case 2: received")
+    failing = grading.verdicts()["99.check_square"]["failing_case"]
+    assert failing == "case 2: expected [1. 9.], received [2. 6.]"
