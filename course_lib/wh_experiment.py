@@ -10,13 +10,19 @@
    angle of a step (angle-axis form) at most 0.5°, its translation at most 0.8 mm. The goal is
    set by output shift (eq. 6, ``servo.output_shift``) with S_g measured at the goal; input shift
    (eq. 5) for comparison.
-4. Baselines on the same starts: a linear map fitted by least squares to the same samples, and
-   uncalibrated image-based servoing with a Jacobian estimated online by Broyden updates.
+4. Baselines on the same starts: a linear map fitted by least squares to the same samples,
+   uncalibrated image-based servoing with a Jacobian estimated online by Broyden updates, and
+   calibrated IBVS with the analytic interaction matrix (``course_lib.ibvs``), exactly and
+   with a miscalibrated focal length or hand–eye rotation.
 
-The training range is ours (the paper does not give it): every roll, pitch and yaw within ±5°
-and every translation within ±7 mm. At each of the 64 corners of that box all four range finders
-hit the face (4–26 mm, inside their 0–30 mm active range) and both blobs are whole in both
-images; beyond it blobs start to leave the images.
+The starts are at WH's scale: each start's mean |ΔX| and |ΔY| over the four image points and
+its mean |Δd| are at least the smallest of WH's Table II (12 px, 22 px, 0.8 mm), so the starts'
+Table II is at least the paper's. The training range is ours (the paper does not give it), wide
+enough to hold such starts: roll, pitch and yaw within ±5°, x within ±15 mm, y within ±25 mm,
+z within ±7 mm. Parts of that box leave a blob outside an image or merged with the other (the
+gripper raised by more than about 19 mm, or lateral and rotational offsets combined); a sample
+or start drawn there is drawn again, so the 250 samples cover the part of the box where the
+sensors work.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from course_lib import blobs, nets, rotations, seeding, servo
+from course_lib import blobs, ibvs, nets, rotations, seeding, servo, validate
 from course_lib.cells import wh
 from course_lib.cells.wh import IMAGE, RANGE, WHCell, WHCellConfig
 
@@ -57,7 +63,9 @@ class WHConfig:
     hidden: int = 100  # WH §III: a 12×100×6 network
     iterations: int = 280  # WH §III: 280 conjugate-gradient iterations
     rot_range_deg: float = 5.0  # training range of roll, pitch and yaw: ±5° (ours)
-    trans_range_mm: float = 7.0  # training range of x, y and z: ±7 mm (ours)
+    trans_range_mm: tuple[float, float, float] = (15.0, 25.0, 7.0)  # of x, y, z: ±mm (ours)
+    start_min_error: tuple[float, float, float] = (12.0, 22.0, 0.8)  # WH Table II: px, px, mm
+    draws_per_sample: int = 50  # give up when fewer than 1 in this many draws is usable
     rot_cap_deg: float = 0.5  # WH §III: rotation angle of one step ≤ 0.5°
     trans_cap_mm: float = 0.8  # WH §III: translation of one step ≤ 0.8 mm
     rho: float = 1.0  # scale factor ρ of ΔM = ρ·M before the caps (WH §II-B)
@@ -71,6 +79,13 @@ class WHConfig:
     new_goal: tuple[float, ...] = (2.0, -1.5, 2.5, 3.0, -2.0, 4.0)  # goal → reference (°, mm)
     outside_start: tuple[float, ...] = (6.5, -6.5, 6.0, 9.0, -9.0, 9.0)  # outside the range
     broyden_min_step: float = 0.2  # Broyden update only for steps ≥ this fraction of the caps
+    # calibrated IBVS with a wrong calibration: (name, focal-length factor, hand–eye rotation
+    # vector in degrees about the camera's axes)
+    miscalibrations: tuple[tuple[str, float, tuple[float, float, float]], ...] = (
+        ("focal +10 %", 1.1, (0.0, 0.0, 0.0)),
+        ("hand-eye 3°", 1.0, (0.0, 3.0, 0.0)),
+        ("hand-eye 10°", 1.0, (0.0, 10.0, 0.0)),
+    )
 
     def __post_init__(self) -> None:
         names = ("samples", "test_samples", "hidden", "starts", "report_step", "tol_window")
@@ -81,10 +96,20 @@ class WHConfig:
             raise ValueError(f"iterations must be ≥ 0, got {self.iterations}")
         if self.max_steps < self.report_step:
             raise ValueError(f"max_steps must be ≥ report_step, got {self.max_steps}")
-        for name in ("rot_range_deg", "trans_range_mm", "rot_cap_deg", "trans_cap_mm", "rho"):
+        for name in ("rot_range_deg", "rot_cap_deg", "trans_cap_mm", "rho"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
+        validate.reals(self.trans_range_mm, "trans_range_mm", 3, low=0.0, open_low=True)
+        validate.reals(self.start_min_error, "start_min_error", 3, low=0.0)
+        validate.count(self.draws_per_sample, "draws_per_sample", low=1)
+        for entry in self.miscalibrations:
+            if len(entry) != 3 or not isinstance(entry[0], str):
+                raise ValueError(
+                    f"miscalibrations: each entry is (name, factor, rotvec), got {entry}"
+                )
+            validate.positive(entry[1], f"miscalibrations[{entry[0]!r}] focal factor")
+            validate.reals(entry[2], f"miscalibrations[{entry[0]!r}] hand-eye rotation", 3)
         for name in ("tol_rot_deg", "tol_trans_mm", "broyden_min_step"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -95,7 +120,7 @@ class WHConfig:
     @property
     def motion_range(self) -> np.ndarray:
         """Half-widths of the training box in SI units (rad, rad, rad, m, m, m)."""
-        return np.r_[[math.radians(self.rot_range_deg)] * 3, [self.trans_range_mm * 1e-3] * 3]
+        return np.r_[[math.radians(self.rot_range_deg)] * 3, np.asarray(self.trans_range_mm) * 1e-3]
 
 
 def motion_si(motion_deg_mm: Sequence[float]) -> np.ndarray:
@@ -135,6 +160,52 @@ def collect(
         if progress is not None:
             progress(1)
     return S, valid
+
+
+def collect_usable(
+    cell: WHCell,
+    config: WHConfig,
+    n: int,
+    rng: np.random.Generator,
+    progress: Callable | None = None,
+    accept: Callable[[np.ndarray], bool] | None = None,
+    noise: bool | None = None,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """``n`` motions from the training box whose reading is usable (and ``accept(S)``, if
+    given), drawn one at a time until there are ``n``; returns (S, M, draws rejected).
+    ``noise`` as in :meth:`WHCell.read` (off: the draws leave the cell's noise stream alone).
+
+    Raises ValueError when fewer than one draw in ``config.draws_per_sample`` qualifies.
+    """
+    S, M, rejected = [], [], 0
+    while len(S) < n:
+        if rejected > config.draws_per_sample * max(n, 1):
+            raise ValueError(
+                f"only {len(S)} of {rejected + len(S)} draws usable: the training box "
+                f"(trans_range_mm={config.trans_range_mm}) or start_min_error is too large"
+            )
+        m = sample_motions(config, 1, rng)[0]
+        cell.place_at_motion(m)
+        reading = cell.read(noise)
+        if reading.ok and (accept is None or accept(reading.vector)):
+            S.append(reading.vector)
+            M.append(m)
+            if progress is not None:
+                progress(1)
+        else:
+            rejected += 1
+    return np.array(S).reshape(n, 12), np.array(M).reshape(n, 6), rejected
+
+
+def far_enough(s_goal: np.ndarray, config: WHConfig) -> Callable[[np.ndarray], bool]:
+    """True for a reading at least as far from ``s_goal`` as ``config.start_min_error``: mean
+    |ΔX| and |ΔY| over the four image points, mean |Δd| over the four ranges (WH Table II)."""
+    low = np.asarray(config.start_min_error)
+
+    def test(s: np.ndarray) -> bool:
+        return bool(np.all(feature_errors(s, s_goal).mean(0) >= low))
+
+    return test
 
 
 # ---------------------------------------------------------------- 2. the mappings
@@ -476,6 +547,12 @@ TABLE_II_PAPER = {  # WH Table II: (ΔX, ΔY px, Δd mm) per feature, start and 
 PAPER = {"image_error_px": 0.37, "range_error_mm": 0.08, "train_rms_percent": 4.0}
 
 
+def miscalibration_key(name: str) -> str:
+    """The condition key of a miscalibrated IBVS run: ``"focal +10 %"`` → ``ibvs_focal_10_pct``."""
+    slug = name.replace("%", "pct").replace("°", "deg").replace("+", "").replace("-", "_")
+    return "ibvs_" + "_".join(slug.split())
+
+
 def feature_errors(S: np.ndarray, s_goal: np.ndarray) -> np.ndarray:
     """Table II's layout: per feature k (image point k, range finder k) |ΔX|, |ΔY|, |Δd|."""
     d = np.abs(np.asarray(S) - s_goal)
@@ -497,6 +574,13 @@ def summarise(runs: Sequence[Run], config: WHConfig) -> dict:
         "image_error_px_step": float(np.mean([r.image_error()[k] for r in at])) if at else None,
         "range_error_mm_step": float(np.mean([r.range_error()[k] for r in at])) if at else None,
         "failures": sorted({r.reason for r in runs if not r.converged}),
+        # WH Table II per feature (rows) as |ΔX|, |ΔY| px, |Δd| mm: start and after report_step
+        "table_start": np.mean([feature_errors(r.sensors[0], r.s_goal) for r in runs], 0).tolist(),
+        "table_step": (
+            np.mean([feature_errors(r.sensors[k], r.s_goal) for r in at], 0).tolist()
+            if at
+            else None
+        ),
     }
     if done:
         out["image_error_px_converged"] = float(np.mean([r.image_error()[-1] for r in done]))
@@ -560,21 +644,20 @@ def run_experiment(
     arrays: dict = {}
 
     say(f"collecting {config.samples} + {config.test_samples} samples")
-    M = np.r_[
-        sample_motions(config, config.samples, streams.rng("samples")),
-        sample_motions(config, config.test_samples, streams.rng("test samples")),
-    ]
-    with tqdm(total=len(M), desc="samples", disable=not progress, file=sys.stderr) as bar:
-        S, valid = collect(cell, M, bar.update)
-    train_rows = np.arange(len(M)) < config.samples
-    S_train, M_train = S[valid & train_rows], M[valid & train_rows]
-    S_test, M_test = S[valid & ~train_rows], M[valid & ~train_rows]
+    total = config.samples + config.test_samples
+    with tqdm(total=total, desc="samples", disable=not progress, file=sys.stderr) as bar:
+        S_train, M_train, rejected = collect_usable(
+            cell, config, config.samples, streams.rng("samples"), bar.update
+        )
+        S_test, M_test, rejected_test = collect_usable(
+            cell, config, config.test_samples, streams.rng("test samples"), bar.update
+        )
     say(f"training 12×{config.hidden}×6 by CG, {config.iterations} iterations")
     net, history, norm = train(S_train, M_train, config, streams.int_seed("weights"))
     linear = LinearMapping.fit(S_train, M_train, norm)
     figures.update(
         train_samples=int(len(S_train)),
-        rejected_samples=int((~valid).sum()),
+        rejected_samples=int(rejected + rejected_test),
         train_rms_percent=rms_percent(net, S_train, M_train, norm),
         test_rms_percent=rms_percent(net, S_test, M_test, norm),
         linear_train_rms_percent=rms_percent(linear, S_train, M_train, norm),
@@ -587,7 +670,17 @@ def run_experiment(
     s_ref_single = cell.sense()  # one noisy look at the reference
     s_ref = goal_pattern(cell, config.goal_readings)  # S_ref as the servo uses it
     figures["network_offset_at_reference"] = motion_deg_mm(net(s_ref)).round(4).tolist()
-    starts = sample_motions(config, config.starts, streams.rng("starts"))
+    s_true = cell.read(noise=False).vector  # the noise-free reference pattern
+    say(f"drawing {config.starts} starts at least {config.start_min_error} (px, px, mm) away")
+    _, starts, start_rejected = collect_usable(
+        cell,
+        config,
+        config.starts,
+        streams.rng("starts"),
+        accept=far_enough(s_true, config),
+        noise=False,
+    )
+    figures["start_draws_rejected"] = start_rejected
     s_scale = norm.s_std
 
     def runs_of(name: str, make_run: Callable[[np.ndarray], Run]) -> list[Run]:
@@ -609,6 +702,21 @@ def run_experiment(
     broyden_runs = runs_of(
         "Broyden Jacobian", lambda m: broyden_run(cell, m, s_ref, ref, config, s_scale)
     )
+    cell.place(ref)
+    calib = ibvs.wh_calibration(cell)  # what a perfect calibration of the cell gives
+    ibvs_runs = runs_of(
+        "calibrated IBVS",
+        lambda m: servo_run(
+            cell, ibvs.IBVSMapping.from_calibration(calib, s_ref), m, s_ref, ref, config
+        ),
+    )
+    miscal_runs = {}
+    for name, focal, hand_eye in config.miscalibrations:
+        wrong = ibvs.IBVSMapping.from_calibration(calib.miscalibrated(focal, hand_eye), s_ref)
+        miscal_runs[name] = runs_of(
+            f"IBVS, {name}",
+            lambda m, f=wrong: servo_run(cell, f, m, s_ref, ref, config),
+        )
     say("measuring the stable pattern S'_ref of the unshifted network")
     s_stable = measure_stable_pattern(cell, net, config)
     input_runs = runs_of(
@@ -653,6 +761,8 @@ def run_experiment(
         "mlp_new_goal": summarise(goal_runs, config),
         "linear_output_shift": summarise(lin_runs, config),
         "broyden": summarise(broyden_runs, config),
+        "ibvs": summarise(ibvs_runs, config),
+        **{miscalibration_key(n): summarise(r, config) for n, r in miscal_runs.items()},
         "outside_start": summarise([outside], config),
     }
     mlp, free, goal = (
@@ -688,6 +798,13 @@ def run_experiment(
         rho_half_range_error_mm_mean=halfr["range_error_mm_step"],
         linear_baseline_converged_fraction=conditions["linear_output_shift"]["converged_fraction"],
         broyden_converged_fraction=conditions["broyden"]["converged_fraction"],
+        ibvs_converged_fraction=conditions["ibvs"]["converged_fraction"],
+        ibvs_image_error_px_mean=conditions["ibvs"]["image_error_px_step"],
+        ibvs_range_error_mm_mean=conditions["ibvs"]["range_error_mm_step"],
+        miscalibrations=[
+            {"name": n, "key": miscalibration_key(n), "focal_scale": f, "hand_eye_deg": list(r)}
+            for n, f, r in config.miscalibrations
+        ],
         outside_start_converged=outside.converged,
         outside_start_image_error_px=float(outside.image_error()[-1]),
         outside_start_range_error_mm=float(outside.range_error()[-1]),
@@ -710,7 +827,9 @@ def run_experiment(
         outside_range_error=outside.range_error(),
         outside_features=feature_errors(outside.sensors, s_ref),
     )
-    for name, runs in (("linear", lin_runs), ("broyden", broyden_runs), ("goal", goal_runs)):
+    named = [("linear", lin_runs), ("broyden", broyden_runs), ("goal", goal_runs)]
+    named += [("ibvs", ibvs_runs)] + [(miscalibration_key(n), r) for n, r in miscal_runs.items()]
+    for name, runs in named:
         arrays[f"{name}_image_error"] = np.array(
             [_pad(r.image_error(), config.max_steps + 13) for r in runs]
         )

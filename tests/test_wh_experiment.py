@@ -74,6 +74,33 @@ def test_config_validation():
         E.WHConfig(rot_cap_deg=0)
     with pytest.raises(ValueError, match="new_goal"):
         E.WHConfig(new_goal=(1.0, 2.0))
+    with pytest.raises(ValueError, match=r"trans_range_mm\[1\]"):
+        E.WHConfig(trans_range_mm=(15.0, 0.0, 7.0))
+    with pytest.raises(ValueError, match="start_min_error"):
+        E.WHConfig(start_min_error=(12.0, 22.0))
+    with pytest.raises(ValueError, match="miscalibrations"):
+        E.WHConfig(miscalibrations=(("focal", -1.0, (0.0, 0.0, 0.0)),))
+
+
+def test_usable_draws_and_starts_at_wh_scale(cell):
+    """Every kept sample reads cleanly; every start is at least WH's Table II away; a box
+    that no draw survives is refused instead of looping."""
+    config = E.WHConfig()
+    rng = np.random.default_rng(0)
+    S, M, rejected = E.collect_usable(cell, config, 8, rng, noise=False)
+    assert S.shape == (8, 12) and M.shape == (8, 6) and np.isfinite(S).all()
+    assert np.all(np.abs(M) <= config.motion_range)
+    cell.place(cell.reference)
+    s_ref = cell.read(noise=False).vector
+    far = E.far_enough(s_ref, config)
+    assert not far(s_ref)
+    S, _, rejected = E.collect_usable(cell, config, 3, rng, accept=far, noise=False)
+    errors = E.feature_errors(S, s_ref).mean(1)  # (start, ΔX ΔY Δd)
+    assert np.all(errors >= np.asarray(config.start_min_error)), errors
+    assert rejected > 0  # most of the box is nearer than WH's starts
+    impossible = E.WHConfig(start_min_error=(200.0, 0.0, 0.0), draws_per_sample=2)
+    with pytest.raises(ValueError, match="start_min_error is too large"):
+        E.collect_usable(cell, impossible, 2, rng, accept=E.far_enough(s_ref, impossible))
 
 
 def test_units():
@@ -123,9 +150,7 @@ def test_reduced_training_and_servo_converge_over_seeds(cell):
     ratios = []
     for seed in range(5):
         rng = np.random.default_rng(2 + 10 * seed)
-        M = E.sample_motions(config, config.samples, rng)
-        S, valid = E.collect(cell, M)
-        assert valid.all()
+        S, M, _ = E.collect_usable(cell, config, config.samples, rng)
         f, history, norm = E.train(S, M, config, seed=seed)
         assert len(history) > 50 and history[-1] < 0.2 * history[0]
         cell.place(cell.reference)
@@ -141,8 +166,9 @@ def test_reduced_training_and_servo_converge_over_seeds(cell):
 
 def test_committed_network_reaches_the_reference():
     """The artifact of ``reproduce wh`` from one start, under five draws of the sensor noise (a
-    fresh cell each, so no other test's draws matter). Measured at noise seeds 0–7: 0.21–0.36 px
-    and 0.007–0.165 mm after 50 steps (the paper: 0.37 px, 0.08 mm)."""
+    fresh cell each, so no other test's draws matter). The network of the training box at WH's
+    scale, measured at noise seeds 0–4: range errors 0.09–0.33 mm after 50 steps (median 0.14),
+    above the paper's 0.08 mm; the image error holds the paper's 0.37 px."""
     config = E.WHConfig()
     f = R.load_network()
     start = E.motion_si([4.0, -3.0, 2.0, 5.0, -4.0, 6.0])
@@ -157,7 +183,7 @@ def test_committed_network_reaches_the_reference():
         image.append(run.image_error()[config.report_step])
         ranges.append(run.range_error()[config.report_step])
     assert max(image) < 0.6 and np.median(image) < 0.37, image  # px
-    assert max(ranges) < 0.25 and np.median(ranges) < 0.1, ranges  # mm
+    assert max(ranges) < 0.45 and np.median(ranges) < 0.2, ranges  # mm
 
 
 def test_broyden_baseline_converges(cell):

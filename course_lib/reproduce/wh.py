@@ -155,8 +155,11 @@ def figure_baselines(arrays: dict, steps: int = 120):
         ("image_error", "MLP, output shift"),
         ("linear_image_error", "linear least squares"),
         ("broyden_image_error", "Broyden Jacobian (12 probing steps first)"),
+        ("ibvs_image_error", "calibrated IBVS"),
         ("goal_image_error", "MLP, new goal (eq. 6)"),
     ):
+        if key not in arrays:  # results of an older run
+            continue
         err = _observed(arrays[key][:, : steps + 1])
         ax.plot(np.arange(err.shape[1]), np.nanmedian(err, 0), label=label)
     ax.set_yscale("log")
@@ -183,6 +186,56 @@ def table_ii_rows(arrays: dict) -> list[list]:
     return rows
 
 
+METHODS = {  # Table II's methods, all on the same starts
+    "mlp_output_shift": "MLP (WH), output shift",
+    "linear_output_shift": "linear least squares, output shift",
+    "broyden": "Broyden Jacobian (12 probing steps count)",
+    "ibvs": "calibrated IBVS",
+}
+
+
+def method_names(figures: dict) -> dict[str, str]:
+    """Condition key → label for Table II: the methods, then IBVS under each miscalibration."""
+    names = dict(METHODS)
+    for m in figures.get("miscalibrations", []):
+        names[m["key"]] = f"IBVS, {m['name']}"
+    return names
+
+
+def table_ii_methods_rows(figures: dict) -> list[list]:
+    """WH Table II for every method: mean over the four features and the starts of |ΔX|, |ΔY|
+    (px) and |Δd| (mm) at the start and after ``report_step`` steps; the paper's run first."""
+    paper_s = np.mean(E.TABLE_II_PAPER["start"], 0)
+    paper_c = np.mean(E.TABLE_II_PAPER["converged"], 0)
+    rows = [["WH (one run, converged)", "1/1"] + [f"{v:.2f}" for v in paper_s]]
+    rows[0] += [f"{v:.3f}" for v in paper_c]
+    for key, label in method_names(figures).items():
+        c = figures["conditions"].get(key)
+        if c is None:
+            continue
+        start = np.mean(c["table_start"], 0)
+        step = np.mean(c["table_step"], 0) if c["table_step"] is not None else [np.nan] * 3
+        done = round(c["converged_fraction"] * c["runs"])
+        rows.append(
+            [label, f"{done}/{c['runs']}"]
+            + [f"{v:.2f}" for v in start]
+            + [f"{v:.3f}" for v in step]
+        )
+    return rows
+
+
+TABLE_II_HEADER = [
+    "method",
+    "converged",
+    "ΔX start (px)",
+    "ΔY start (px)",
+    "Δd start (mm)",
+    "ΔX step 50 (px)",
+    "ΔY step 50 (px)",
+    "Δd step 50 (mm)",
+]
+
+
 def condition_rows(figures: dict) -> list[list]:
     names = {
         "mlp_output_shift": "MLP, output shift (eq. 6)",
@@ -193,11 +246,14 @@ def condition_rows(figures: dict) -> list[list]:
         "mlp_new_goal": "MLP, new goal (eq. 6)",
         "linear_output_shift": "linear least squares, output shift",
         "broyden": "Broyden Jacobian",
+        **{k: v for k, v in method_names(figures).items() if k.startswith("ibvs")},
         "outside_start": "MLP, start outside the range",
     }
     rows = []
     for key, label in names.items():
-        c = figures["conditions"][key]
+        c = figures["conditions"].get(key)
+        if c is None:  # results of an older run
+            continue
         rows.append(
             [
                 label,
@@ -226,9 +282,12 @@ def run(seed: int, report: Report, config: E.WHConfig | None = None) -> dict:
         f"""
 The WH cell (``sims/wh_cell.xml``): a 6-axis arm, a gripper with a stereo pair of hand cameras
 (160×120 px) and four range finders (0–30 mm), the octagonal ORU with two dark blobs. Training
-range (ours): roll, pitch, yaw within ±{config.rot_range_deg}°, translations within
-±{config.trans_range_mm} mm. Sensor noise on: image points σ = 0.23 px (WH §III), ranges
-σ = 0.02 mm quantised to 1/48 mm. S_ref is the mean of {config.goal_readings} readings at rest.
+range (ours): roll, pitch, yaw within ±{config.rot_range_deg}°, x, y, z within
+±{", ±".join(f"{v:g}" for v in config.trans_range_mm)} mm; starts at least
+{config.start_min_error[0]:g} px in ΔX, {config.start_min_error[1]:g} px in ΔY and
+{config.start_min_error[2]:g} mm in Δd from the reference (WH Table II). Sensor noise on: image
+points σ = 0.23 px (WH §III), ranges σ = 0.02 mm quantised to 1/48 mm. S_ref is the mean of
+{config.goal_readings} readings at rest.
 {figures["train_samples"]} training samples; the 12×{config.hidden}×6 MLP trained by CG for
 {config.iterations} iterations reaches an RMS error of {figures["train_rms_percent"]:.2f} % of
 each component's maximum on the training set, {figures["test_rms_percent"]:.2f} % on
@@ -285,6 +344,13 @@ max {track["position_mm_max"] * 1e3:.2f} µm, rotation mean {track["rotation_deg
         ],
         condition_rows(figures),
         "All conditions on the same starts",
+    )
+    report.table(
+        TABLE_II_HEADER,
+        table_ii_methods_rows(figures),
+        f"WH Table II for every method on the same {figures['starts']} starts (means over the "
+        "four features and the starts; calibrated IBVS from the cell's exact camera model, then "
+        "with a wrong one)",
     )
     report.figure(figure_baselines(arrays), "baselines", "MLP against the baselines")
     report.table(
