@@ -3,8 +3,9 @@
 Every control period (100 ms) the system looks at both cameras and picks one controller:
 
 1. the object is in the hand camera's activation area, ``max_i |ι_i^H| ≤ 0.9`` (LR §IV-A):
-   if the success predictor fires, ``σ(ι^H) ≥ θ`` (LR §VI-A), the fingers close (the real grasp
-   test); otherwise the short-range controller (SRC) takes one action;
+   if the short-range controller (SRC) decides to grasp — its success predictor fires,
+   ``σ(ι^H) ≥ θ`` (LR §VI-A), at a height where σ's verdict counts — the fingers close (the real
+   grasp test); otherwise the SRC takes one action;
 2. otherwise, if the table camera sees the object, the long-range controller (LRC) moves the tool
    one period towards its target (LR §VII);
 3. otherwise neither camera sees it: a sensor fault. The arm holds still (zero motion) — it is
@@ -28,7 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -45,7 +46,6 @@ class CombinedConfig:
     """Hand-over rules of the combined system."""
 
     activation: float = 0.9  # SRC activation area max_i |ι_i^H| ≤ 0.9 (LR §IV-A)
-    threshold: float = 0.95  # σ ≥ θ triggers finger closure (LR §VI-A)
     max_time: float = 20.0  # s: an attempt that has not grasped by then is a failure
     lost_timeout: float = 1.0  # s out of sight of both cameras before the attempt is abandoned
     settle_first: bool = True  # the SRC starts where the LRC's move ends (LR §VII; run_attempt)
@@ -54,7 +54,6 @@ class CombinedConfig:
 
     def __post_init__(self) -> None:
         validate.real(self.activation, "activation", low=0.0, high=1.0, open_low=True)
-        validate.real(self.threshold, "threshold", low=0.0, high=1.0, open_low=True, open_high=True)
         for name in ("max_time", "lost_timeout", "settle_tolerance", "stall_time"):
             validate.positive(getattr(self, name), name)
         if not isinstance(self.settle_first, bool | np.bool_):
@@ -74,6 +73,19 @@ def choose_mode(hand: np.ndarray | None, table: np.ndarray | None, activation: f
     if in_activation_area(hand, activation):
         return SRC
     return LRC if table is not None else HOLD
+
+
+class ShortRangePolicy(Protocol):
+    """What the combined system hands over to, e.g. :class:`course_lib.src.ShortRangeController`."""
+
+    def __call__(self, observation: Any) -> np.ndarray:
+        """The action in {−1, 0, 1}³ for this control period."""
+
+    def should_grasp(self, observation: Any) -> bool:
+        """Close the fingers now: the one owner of this decision (σ ≥ θ, LR §VI-A)."""
+
+    def sigma(self, observation: Any) -> float | None:
+        """σ(ι^H) for the record (None where the hand camera does not see the object)."""
 
 
 @dataclass
@@ -111,8 +123,7 @@ BowlPath = Callable[[float], np.ndarray]  # s since the start → bowl (x, y)
 def run_attempt(
     cell: Any,
     lrc: LongRangeController,
-    src: Callable[[Any], np.ndarray],
-    predictor: Callable[[np.ndarray], float],
+    src: ShortRangePolicy,
     config: CombinedConfig = CombinedConfig(),
     bowl_path: BowlPath | None = None,
     observer: Observer | None = None,
@@ -121,8 +132,9 @@ def run_attempt(
 ) -> Attempt:
     """One grasp attempt from the cell's current state with the LRC → SRC hand-over (LR §VIII).
 
-    ``src(observation) → action in {−1, 0, 1}^3`` is the short-range policy, ``predictor(ι^H)``
-    the success predictor σ. ``bowl_path`` moves the bowl kinematically between frames
+    ``src`` is the short-range controller: its action while it is in charge, and its
+    ``should_grasp`` the one decision to close the fingers (σ ≥ θ where σ's verdict counts, as in
+    Chapter 06's runs). ``bowl_path`` moves the bowl kinematically between frames
     (turntable); ``observer`` perturbs what the controllers see (image noise).
     ``closing_delay(cell)`` is the time the cell's grasp test still needs before the fingers
     close (e.g. its descent to the grasp height), counted into the attempt's time.
@@ -133,7 +145,7 @@ def run_attempt(
     activation area, possibly mid-flight; while the SRC is active the rule of §1 applies as is.
 
     An SRC whose observation (hand point and tool position) has not changed for
-    ``config.stall_time`` seconds without σ reaching θ has come to rest at a fixed point: a
+    ``config.stall_time`` seconds without deciding to grasp has come to rest at a fixed point: a
     deterministic policy in an unchanging scene will never leave it, so the attempt ends as
     ``stalled`` (it would otherwise run into ``timeout``).
     """
@@ -156,7 +168,7 @@ def run_attempt(
         mode = choose_mode(obs.hand, obs.table, config.activation)
         if mode == SRC and last == LRC and not settled:
             mode = LRC if obs.table is not None else HOLD  # let the LRC's move finish first
-        sigma = predictor(np.asarray(obs.hand, dtype=float)) if mode == SRC else None
+        sigma = src.sigma(obs) if mode == SRC else None
         if record:
             frames.append(
                 Frame(
@@ -171,7 +183,7 @@ def run_attempt(
                     getattr(obs, "table_image", None),
                 )
             )
-        if sigma is not None and sigma >= config.threshold:
+        if mode == SRC and src.should_grasp(obs):
             result = done(False, "")  # time stops at finger closure
             result.time += closing_delay(cell) if closing_delay else 0.0
             outcome = cell.grasp_test()

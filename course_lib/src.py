@@ -79,6 +79,12 @@ class ShortRangeController:
             return False
         return bool(self.predictor.predicts_success(observation.hand))
 
+    def sigma(self, observation: Any) -> float | None:
+        """σ(ι^H) of the observation, None when the hand camera does not see the bowl."""
+        if observation.hand is None:
+            return None
+        return float(self.predictor(np.asarray(observation.hand, dtype=float)))
+
 
 def load_src(
     policy: str | Path = POLICY_PATH, predictor: str | Path = PREDICTOR_PATH

@@ -171,6 +171,24 @@ def scripted_src(obs: FakeObservation) -> np.ndarray:
     return np.array([a[0], a[1], 0], dtype=int)
 
 
+class FakeSRC:
+    """The combined system's view of an SRC for the fake: ``policy``'s actions, and σ ≥ 0.95 of
+    ``predictor`` (at the hand point) as the decision to grasp."""
+
+    def __init__(self, predictor=zone_predictor, policy=scripted_src):
+        self.predictor, self.policy = predictor, policy
+
+    def __call__(self, obs: FakeObservation) -> np.ndarray:
+        return self.policy(obs)
+
+    def sigma(self, obs: FakeObservation) -> float | None:
+        return None if obs.hand is None else float(self.predictor(obs.hand))
+
+    def should_grasp(self, obs: FakeObservation) -> bool:
+        s = self.sigma(obs)
+        return s is not None and s >= 0.95
+
+
 def grasp_point(cell: FakeCell) -> np.ndarray:
     """The tool position at which the hand point sits at the zone centre (the oracle's target)."""
     z = 0.10

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from jaco_fake import FakeCell, grasp_point, scripted_src, zone_predictor
+from jaco_fake import FakeCell, FakeSRC, grasp_point
 from scipy.spatial.transform import Rotation
 
 from course_lib import combined, lrc
@@ -19,14 +19,13 @@ def model():
 
 
 def attempt(cell, model, **kw):
-    return combined.run_attempt(cell, model, scripted_src, zone_predictor, **kw)
+    return combined.run_attempt(cell, model, FakeSRC(), **kw)
 
 
 @pytest.mark.parametrize(
     "field, value",
     [
         ("activation", 0.0),
-        ("threshold", 1.0),
         ("max_time", 0.0),
         ("lost_timeout", -1.0),
         ("settle_tolerance", 0.0),
@@ -75,7 +74,7 @@ def test_predictor_that_never_fires_times_out(model):
     cell = FakeCell()
     cell.reset(tool_xyz=(0.1, 0.0, 0.1), bowl_xy=(0.0, 0.0))
     cfg = CombinedConfig(max_time=3.0)
-    result = combined.run_attempt(cell, model, scripted_src, lambda h: 0.0, cfg)
+    result = combined.run_attempt(cell, model, FakeSRC(lambda h: 0.0), cfg)
     assert not result.success and result.reason == "timeout" and cell.grasps == 0
     assert result.time == pytest.approx(3.0)
 
@@ -83,8 +82,24 @@ def test_predictor_that_never_fires_times_out(model):
 def test_a_failed_grasp_is_reported(model):
     cell = FakeCell()
     cell.reset(tool_xyz=(0.1, 0.0, 0.1), bowl_xy=(0.0, 0.0))
-    result = combined.run_attempt(cell, model, scripted_src, lambda h: 1.0)  # fires anywhere
+    result = combined.run_attempt(cell, model, FakeSRC(lambda h: 1.0))  # fires anywhere
     assert not result.success and result.reason == "grasp_failed" and cell.grasps == 1
+
+
+def test_the_src_alone_decides_to_grasp(model):
+    """σ = 1 everywhere, but the SRC declines (e.g. σ's verdict does not count at this height):
+    the combined system must not close the fingers on σ alone."""
+
+    class Declines(FakeSRC):
+        def should_grasp(self, obs):
+            return False
+
+    cell = FakeCell()
+    cell.reset(tool_xyz=(0.1, 0.0, 0.1), bowl_xy=(0.0, 0.0))
+    cfg = CombinedConfig(max_time=2.0)
+    result = combined.run_attempt(cell, model, Declines(lambda h: 1.0), cfg, record=True)
+    assert cell.grasps == 0 and not result.success and result.reason in ("stalled", "timeout")
+    assert any(f.mode == combined.SRC and f.sigma == 1.0 for f in result.frames)
 
 
 def test_object_out_of_sight_holds_still_and_gives_up(model):
@@ -275,11 +290,11 @@ def test_an_src_at_rest_is_stalled_not_timed_out(model):
     cell.reset(tool_xyz=(0.0, 0.0, 0.10), bowl_xy=(0.02, 0.01))  # in view, σ = 0 there
     idle = lambda obs: np.zeros(3, dtype=int)  # noqa: E731
     cfg = CombinedConfig(stall_time=1.0)
-    result = combined.run_attempt(cell, model, idle, lambda h: 0.0, cfg)
+    result = combined.run_attempt(cell, model, FakeSRC(lambda h: 0.0, idle), cfg)
     assert result.reason == "stalled" and result.time == pytest.approx(1.0)
     # a moving bowl keeps the state changing: no stall, the attempt runs to its time limit
     cell.reset(tool_xyz=(0.0, 0.0, 0.10), bowl_xy=(0.02, 0.01))
     path = Turntable(0.01, centre=(0.02, 0.0))
     cfg = CombinedConfig(stall_time=1.0, max_time=3.0)
-    result = combined.run_attempt(cell, model, idle, lambda h: 0.0, cfg, bowl_path=path)
+    result = combined.run_attempt(cell, model, FakeSRC(lambda h: 0.0, idle), cfg, bowl_path=path)
     assert result.reason == "timeout"

@@ -143,10 +143,9 @@ def heldout_pairs(cell: Any, config: lrc.LRCConfig, n: int, rng: np.random.Gener
 
 @dataclass
 class ShortRange:
-    """The short-range controller and success predictor the combined system hands over to."""
+    """The short-range controller the combined system hands over to, and where it came from."""
 
-    policy: Callable[[Any], np.ndarray]  # observation → action in {−1, 0, 1}³
-    predictor: Callable[[np.ndarray], float]  # ι^H → σ
+    controller: combined.ShortRangePolicy  # actions, and the one decision to grasp
     kind: str  # "learned (…)" or "scripted stand-in (…)"
     files: dict = field(default_factory=dict)  # artifact name → sha256 (learned only)
 
@@ -172,19 +171,28 @@ def rim_grasp_point(cell: Any, height: float = 0.10) -> np.ndarray:
     return np.clip(np.array([*xy, height]), lo, hi)
 
 
-def scripted_short_range(cell: Any) -> ShortRange:
+class ScriptedSRC:
     """A stand-in SRC that steps towards :func:`rim_grasp_point` (it cheats: true positions)."""
 
-    def policy(obs: Any) -> np.ndarray:
-        target = rim_grasp_point(cell)
-        err = target - obs.tool
+    def __init__(self, cell: Any):
+        self.cell = cell
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        err = rim_grasp_point(self.cell) - obs.tool
         return np.where(np.abs(err) > 0.0025, np.sign(err), 0).astype(int)
 
-    def predictor(hand: np.ndarray) -> float:
-        err = rim_grasp_point(cell)[:2] - cell.tool_position[:2]
-        return float(np.linalg.norm(err) < 0.005)
+    def should_grasp(self, obs: Any) -> bool:
+        """Within 5 mm of the rim grasp point."""
+        err = rim_grasp_point(self.cell)[:2] - self.cell.tool_position[:2]
+        return bool(np.linalg.norm(err) < 0.005)
 
-    return ShortRange(policy, predictor, "scripted stand-in (reads the true bowl position)")
+    def sigma(self, obs: Any) -> float | None:
+        return float(self.should_grasp(obs))
+
+
+def scripted_short_range(cell: Any) -> ShortRange:
+    """The scripted stand-in, for when no learned SRC is available."""
+    return ShortRange(ScriptedSRC(cell), "scripted stand-in (reads the true bowl position)")
 
 
 def learned_short_range(root: Path | None = None) -> ShortRange | None:
@@ -205,7 +213,7 @@ def learned_short_range(root: Path | None = None) -> ShortRange | None:
     kind = f"learned (NFQ policy and predictor: {policy.name}, {predictor.name})"
     if policy != src.POLICY_PATH:
         kind += f" from {policy.parent}"
-    return ShortRange(controller, controller.predictor, kind, files)
+    return ShortRange(controller, kind, files)
 
 
 def _sha256(path) -> str:
@@ -337,8 +345,7 @@ def grasp_attempts(
             combined.run_attempt(
                 cell,
                 model,
-                short.policy,
-                short.predictor,
+                short.controller,
                 bowl_path=path,
                 observer=see,
                 closing_delay=descent_time,
