@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from course_lib import artifacts
+from course_lib import artifacts, fused_rprop
 from course_lib.nets import RpropConfig, mlp
 
 CONTINUE, GOAL, FAILURE = 0, 1, 2  # what a transition's successor state s' is
@@ -237,10 +237,37 @@ class QFunction(GreedyQ):
         """Full-batch Rprop (``torch.optim.Rprop``) on the mean squared error; returns the loss
         before each epoch.
 
-        For speed on 10⁴ patterns the gradient is back-propagated by hand (LR §V) through the
-        sigmoid layers, feature-major (units × patterns), and Rprop steps one flat vector
-        holding every weight; ``tests/test_nfq.py`` checks the result against autograd.
+        The fused C kernel of :mod:`course_lib.fused_rprop` runs the whole fit where a C
+        compiler is available (about 3× faster on 10⁴ patterns); else :meth:`_fit_torch`.
+        ``tests/test_nfq.py`` checks both against autograd and ``torch.optim.Rprop``.
         """
+        lib = fused_rprop.library()
+        if lib is None:
+            return self._fit_torch(x, y, config)
+        layers = [m for m in self.model if isinstance(m, torch.nn.Linear)]
+        params = [p for layer in layers for p in (layer.weight, layer.bias)]
+        flat = torch.nn.utils.parameters_to_vector(params).detach().numpy().copy()
+        sizes = [layers[0].in_features, *(layer.out_features for layer in layers)]
+        history = fused_rprop.fit(
+            lib,
+            sizes,
+            flat,
+            x.detach().numpy(),
+            y.detach().numpy(),
+            config.epochs,
+            self.output == "sigmoid",
+            config.lr,
+            config.etas,
+            config.step_sizes,
+        )
+        with torch.no_grad():
+            torch.nn.utils.vector_to_parameters(torch.from_numpy(flat), params)
+        return history.astype(np.float64)
+
+    def _fit_torch(self, x: torch.Tensor, y: torch.Tensor, config: RpropConfig) -> np.ndarray:
+        """:meth:`fit` as torch operations: the gradient back-propagated by hand (LR §V)
+        through the sigmoid layers, feature-major (units × patterns), and Rprop stepping one
+        flat vector holding every weight."""
         layers = [m for m in self.model if isinstance(m, torch.nn.Linear)]
         params = [p for layer in layers for p in (layer.weight, layer.bias)]
         flat = torch.cat([p.detach().reshape(-1) for p in params]).requires_grad_()

@@ -2,6 +2,8 @@
 iteration, and a 1-D reach task."""
 
 import dataclasses
+import os
+import shutil
 
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 from hypothesis import given
 from hypothesis import strategies as st
 
-from course_lib import nfq
+from course_lib import fused_rprop, nfq
 from course_lib.nets import RpropConfig
 from course_lib.reach1d import Reach1DConfig, Reach1DEnv
 
@@ -294,15 +296,46 @@ def test_mean_q_round_trips_and_rejects_mismatched_members(tmp_path):
         nfq.MeanQ([])
 
 
-@pytest.mark.parametrize("output", ["sigmoid", None])
-def test_hand_written_backprop_matches_autograd_rprop(output):
-    """QFunction.fit back-propagates by hand; the same Rprop run through autograd agrees."""
+@pytest.fixture(params=["fused", "torch"])
+def fit_backend(request, monkeypatch):
+    """QFunction.fit through the fused C kernel, or through torch operations."""
+    if request.param == "torch":
+        monkeypatch.setattr(fused_rprop, "library", lambda: None)
+    elif fused_rprop.library() is None:
+        pytest.skip("no working C compiler here: the fused kernel is not built")
+    return request.param
+
+
+def test_the_fused_kernel_builds_where_a_compiler_is_found():
+    if shutil.which(os.environ.get("CC", "cc")) is None:
+        pytest.skip("no C compiler")
+    assert fused_rprop.library() is not None
+
+
+@pytest.mark.parametrize(
+    "output, hidden, patterns, step_sizes",
+    [
+        ("sigmoid", (5, 4), 50, (1e-6, 50.0)),
+        (None, (5, 4), 50, (1e-6, 50.0)),
+        ("sigmoid", (20, 20), 203, (1e-6, 50.0)),
+        ("sigmoid", (20, 20), 203, (0.03, 0.2)),  # both step limits reached
+    ],
+)
+def test_hand_written_backprop_matches_autograd_rprop(
+    fit_backend, output, hidden, patterns, step_sizes
+):
+    """QFunction.fit back-propagates by hand (fused: in blocks of 64 patterns, units padded to
+    multiples of 4); the same Rprop run through autograd and torch.optim.Rprop agrees."""
     rng = np.random.default_rng(1)
-    q = small_q(2, output)
-    x = q.inputs(rng.uniform(-1, 1, (50, 3)), rng.integers(27, size=50))
-    y = torch.as_tensor(rng.uniform(0, 1, 50), dtype=torch.float32)
-    reference = small_q(2, output)
-    opt = torch.optim.Rprop(reference.model.parameters(), 0.1, (0.5, 1.2), (1e-6, 50.0))
+
+    def make():
+        return nfq.QFunction(nfq.directions_3d(), [-1, -1, 0], [1, 1, 0.2], hidden, 2, output)
+
+    q = make()
+    x = q.inputs(rng.uniform(-1, 1, (patterns, 3)), rng.integers(27, size=patterns))
+    y = torch.as_tensor(rng.uniform(0, 1, patterns), dtype=torch.float32)
+    reference = make()
+    opt = torch.optim.Rprop(reference.model.parameters(), 0.1, (0.5, 1.2), step_sizes)
     losses = []
     for _ in range(20):
         opt.zero_grad()
@@ -310,7 +343,47 @@ def test_hand_written_backprop_matches_autograd_rprop(output):
         loss.backward()
         opt.step()
         losses.append(loss.item())
-    history = q.fit(x, y, RpropConfig(epochs=20))
+    history = q.fit(x, y, RpropConfig(epochs=20, step_sizes=step_sizes))
     np.testing.assert_allclose(history, losses, rtol=1e-4)
     for k, v in q.weights().items():
         np.testing.assert_allclose(v, reference.weights()[k], rtol=1e-4, atol=1e-6)
+
+
+def test_loading_the_fused_kernel_keeps_subnormal_floats():
+    """The kernel is compiled with -ffast-math but linked without it: a library linked with it
+    sets flush-to-zero for the whole process, changing every float operation after it."""
+    if fused_rprop.library() is None:
+        pytest.skip("no working C compiler here: the fused kernel is not built")
+    tiny = np.array([1e-39], np.float32) * np.float32(0.5)
+    assert tiny[0] != 0.0
+
+
+def test_fused_kernel_rejects_mismatched_buffers():
+    lib = fused_rprop.library()
+    if lib is None:
+        pytest.skip("no working C compiler here: the fused kernel is not built")
+    cfg = ((0.5, 1.2), (1e-6, 50.0))
+    with pytest.raises(ValueError, match="params"):
+        fused_rprop.fit(
+            lib,
+            [2, 3, 1],
+            np.zeros(5, np.float32),
+            np.zeros((4, 2)),
+            np.zeros(4),
+            1,
+            True,
+            0.1,
+            *cfg,
+        )
+    with pytest.raises(ValueError, match="x must be"):
+        fused_rprop.fit(
+            lib,
+            [2, 3, 1],
+            np.zeros(13, np.float32),
+            np.zeros((4, 3)),
+            np.zeros(4),
+            1,
+            True,
+            0.1,
+            *cfg,
+        )
