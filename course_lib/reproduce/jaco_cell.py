@@ -1,9 +1,10 @@
 """The Jaco cell's grasp-success map (LR §III, §IV-B, Fig. 3): where closing the hand lifts it.
 
 Every grid point is a real grasp test in physics from a fresh reset (tool 10 cm above the table,
-descend, close, lift, hold). The map is saved as ``course_lib/data/jaco_success_map.npz`` for
-Chapter 00 and as a figure; the report gives the admissible area, the zones (connected regions
-of success) and how stable the outcomes are under small perturbations of the start pose.
+descend, close, lift, hold). The map is saved as ``jaco_success_map.npz`` in the artifacts
+folder (``course_lib/data/``, which Chapter 00 loads, with ``--update-artifacts``) and as a
+figure; the report gives the admissible area, the zones (connected regions of success) and how
+stable the outcomes are under small perturbations of the start pose.
 """
 
 from __future__ import annotations

@@ -5,11 +5,12 @@ system with pursuit and robustness (LR §VIII).
 evaluates it over a grid of object positions (Fig. 6), then runs grasp attempts of the combined
 system (LRC → SRC → grasp) and of the oracle from random starts, on a turntable, with the table
 camera rotated after training and with image noise. It writes the LRC weights and pairs and the
-results to ``course_lib/data/`` (the chapters load them) and a report section.
+results to the report's artifacts folder (``course_lib/data/``, which the chapters load, with
+``--update-artifacts``) and a report section.
 
-The SRC and the success predictor are the ones Chapter 06 committed (``course_lib/data/``) when
-they exist; otherwise a scripted stand-in that reads the true bowl position is used and the JSON
-says so (``src_kind``).
+The SRC and the success predictor are those in the artifacts folder (this run's ``lr-src``) or
+else the ones Chapter 06 committed (``course_lib/data/``); without either, a scripted stand-in
+that reads the true bowl position is used and the JSON says so (``src_kind``).
 """
 
 from __future__ import annotations

@@ -23,8 +23,8 @@
    activation area over seven bowl positions; the SRC is mapped from a grid of starts relative
    to the bowl (Fig. 5).
 
-Artifacts (``course_lib/data/``): ``lr_grasp_tests.npz``, ``lr_predictor.npz``,
-``lr_src_policy.npz``, ``lr_src_results.json``.
+Artifacts (``<out>/artifacts/``, or ``course_lib/data/`` with ``--update-artifacts``):
+``lr_grasp_tests.npz``, ``lr_predictor.npz``, ``lr_src_policy.npz``, ``lr_src_results.json``.
 """
 
 from __future__ import annotations
