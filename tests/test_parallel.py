@@ -53,3 +53,29 @@ def test_parallel_grasp_map_equals_the_serial_one(hand_cell):
     np.testing.assert_array_equal(spread.success, serial.success)
     np.testing.assert_array_equal(spread.lift, serial.lift)
     np.testing.assert_array_equal(spread.hand, serial.hand)
+
+
+def test_parallel_src_evaluation_equals_the_serial_one(hand_cell):
+    """The committed SRC from three starts: lr-src's evaluation on two workers returns
+    src.evaluate's runs (outcomes, steps, hand and tool paths, lifts) in start order."""
+    from course_lib import nfq, paths, src, success
+    from course_lib.reproduce import lr_src
+
+    q = nfq.load_policy(paths.DATA / "lr_src_policy.npz")
+    predictor = success.load_predictor(paths.DATA / "lr_predictor.npz")
+    controller = src.ShortRangeController(q, predictor, lr_src.SRCProtocol().heights)
+    starts = [
+        ((-0.03, 0.02, 0.1), (0.0, 0.0)),
+        ((0.06, -0.04, 0.1), (0.05, 0.0)),
+        ((-0.01, 0.05, 0.1), (-0.05, 0.0)),
+    ]
+    serial = src.evaluate(hand_cell, controller, starts)
+    spread = lr_src.evaluate(hand_cell, controller, starts, "test", workers=2)
+    assert len({len(r.tool) for r in serial.runs}) > 1  # different paths: a reordering would show
+    assert len(spread.runs) == len(serial.runs)
+    for a, b in zip(serial.runs, spread.runs, strict=True):
+        assert (a.outcome, a.steps) == (b.outcome, b.steps)
+        np.testing.assert_array_equal(a.hand, b.hand)
+        np.testing.assert_array_equal(a.tool, b.tool)
+        assert a.lift == b.lift or (np.isnan(a.lift) and np.isnan(b.lift))
+    np.testing.assert_array_equal(np.array(spread.starts), np.array(serial.starts, float))

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from course_lib import nfq, paths, seeding, src, success
+from course_lib import nfq, parallel, paths, seeding, src, success
 from course_lib.cells.jaco import JacoCell
 from course_lib.cells.jaco_env import check_heights
 from course_lib.report import Report
@@ -190,19 +190,53 @@ def failure_map(cell, controller, p: SRCProtocol) -> dict:
     """Fig. 5: failed grasps from a grid of starts relative to the bowl, over ``map_bowls``."""
     failures = np.zeros((len(p.map_dy), len(p.map_dx)), int)
     active = np.zeros_like(failures, bool)
-    for i, dy in enumerate(_tqdm(p.map_dy, desc="Fig. 5 grid")):
-        for j, dx in enumerate(p.map_dx):
-            for bx in p.map_bowls:
-                tool = (bx + dx, dy, cell.config.start_height)
-                run = src.run_src(cell, controller, tool, (bx, 0.0))
-                failures[i, j] += not run.success
-                if (
-                    bx == p.map_bowls[len(p.map_bowls) // 2]
-                    and run.hand.size
-                    and np.all(np.isfinite(run.hand[0]))
-                ):
-                    active[i, j] = np.abs(run.hand[0]).max() <= src.ACTIVATION
+    cells = [
+        (i, j, bx) for i in range(len(p.map_dy)) for j in range(len(p.map_dx)) for bx in p.map_bowls
+    ]
+    starts = [
+        ((bx + p.map_dx[j], p.map_dy[i], cell.config.start_height), (bx, 0.0)) for i, j, bx in cells
+    ]
+    runs = evaluate(cell, controller, starts, "Fig. 5 grid").runs
+    for (i, j, bx), run in zip(cells, runs, strict=True):
+        failures[i, j] += not run.success
+        if (
+            bx == p.map_bowls[len(p.map_bowls) // 2]
+            and run.hand.size
+            and np.all(np.isfinite(run.hand[0]))
+        ):
+            active[i, j] = np.abs(run.hand[0]).max() <= src.ACTIVATION
     return {"dx": p.map_dx, "dy": p.map_dy, "failures": failures, "active": active}
+
+
+def evaluate(cell, controller, starts, desc: str, workers: int | None = None) -> src.Evaluation:
+    """:func:`course_lib.src.evaluate` (without abort) on ``workers`` processes, each with a
+    cell of this config, a copy of the controller and this process's torch thread count: the
+    runs start from a reset each, so they are the serial ones, in order."""
+    starts = [(np.asarray(t, float), np.asarray(b, float)) for t, b in starts]
+    workers = parallel.default_workers() if workers is None else workers
+    if workers == 1:
+        return src.evaluate(cell, controller, starts, progress=lambda r: _tqdm(r, desc=desc))
+    runs = parallel.map_ordered(
+        _worker_run,
+        starts,
+        workers,
+        initializer=_open_worker,
+        initargs=(cell.config, cell.render_table, controller, torch.get_num_threads()),
+        progress=lambda r, **kw: _tqdm(r, desc=desc, **kw),
+    )
+    return src.Evaluation(runs, [b for _, b in starts], [t for t, _ in starts])
+
+
+_WORKER: dict = {}  # an evaluation worker's cell and controller
+
+
+def _open_worker(config, render_table: bool, controller, threads: int) -> None:
+    torch.set_num_threads(threads)
+    _WORKER.update(cell=JacoCell(config, render_table), controller=controller)
+
+
+def _worker_run(start) -> src.SRCRun:
+    return src.run_src(_WORKER["cell"], _WORKER["controller"], *start)
 
 
 def _figures(report: Report, pred: dict, result, fmap: dict, traj, n_bowls: int) -> None:
@@ -293,11 +327,11 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         for x in p.final_bowls
         for t in src.start_poses(cell, (x, 0.0), p.final_starts, rng)
     ]
-    final = src.evaluate(cell, controller, finals, progress=lambda s: _tqdm(s, desc="final"))
+    final = evaluate(cell, controller, finals, "final")
     single_final = final  # LR's choice, one policy, on the same starts
     if p.act_on_mean:
         lr_choice = src.ShortRangeController(single, predictor, _gate(p))
-        single_final = src.evaluate(cell, lr_choice, finals, progress=lambda s: _tqdm(s, desc="LR"))
+        single_final = evaluate(cell, lr_choice, finals, "LR")
     fmap = failure_map(cell, controller, p)
     t_eval = time.perf_counter()
 
