@@ -8,7 +8,7 @@ export MUJOCO_GL ?= egl
 # make lab's kernels draw inline figures.
 LAB_ARGS ?= notebooks/
 
-.PHONY: test test-browser reproduce lab release clean-venv
+.PHONY: test test-kernels test-browser reproduce lab release clean-venv
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -22,6 +22,15 @@ test: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	$(PY) -m course_lib release --check
 	MPLBACKEND=Agg $(PY) -m pytest -n 2 --nbmake --nbmake-timeout=300 tests notebooks solutions
+	$(MAKE) --no-print-directory test-kernels
+
+## make test-kernels: the unit tests again on MKL's SSE4.2 kernels, which round differently from
+## the default on every current x86-64 processor: a test that hangs on the last bit fails here.
+## (The tooling tests that run no learning or matrix product of their own are not repeated.)
+KERNEL_SKIP := test_lab_environment test_wheel test_nbgrader test_grade_cli test_release test_sweep
+test-kernels: $(STAMP)
+	MPLBACKEND=Agg MKL_ENABLE_INSTRUCTIONS=SSE4_2 $(PY) -m pytest -n 2 -q -p no:cacheprovider \
+		$(foreach t,$(KERNEL_SKIP),--ignore=tests/$(t).py) tests
 
 ## make reproduce: the papers' protocols at full size; report under reports/
 reproduce: $(STAMP)
