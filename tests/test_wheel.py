@@ -98,19 +98,26 @@ def test_wheel_in_a_fresh_venv(tmp_path):
     (site / "course_env.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     run(*pip, "--python", str(python), "install", "--no-deps", "--no-index", "-q", str(wheel))
 
+    installed = site / "course_lib"
+    tracked = run("git", "ls-files", "course_lib", "sims", cwd=ROOT).stdout.split()
+    shipped = {str(p.relative_to(site)) for p in installed.rglob("*") if p.is_file()}
+    wanted = {f"course_lib/sims/{f[5:]}" if f.startswith("sims/") else f for f in tracked}
+    assert wanted <= shipped, f"missing from the wheel: {sorted(wanted - shipped)}"
+
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     done = run(python, "-c", textwrap.dedent(SCRIPT), cwd=elsewhere)
     assert '"obs": 6' in done.stdout, done.stdout
-    installed = site / "course_lib"
     assert not (installed / "reports").exists() and not (site / "reports").exists()
     data = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in paths.DATA.iterdir()}
     assert data == {
         p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in (installed / "data").iterdir()
     }
 
-    # a checkout-only command says so instead of passing on nothing
-    check = run(python, "-m", "course_lib", "release", "--check", cwd=elsewhere, check=False)
+    # a checkout-only command (here through the wheel's console script) says so instead of
+    # passing on nothing
+    script = tmp_path / "venv" / "bin" / "course-lib"
+    check = run(script, "release", "--check", cwd=elsewhere, check=False)
     assert check.returncode == 2 and "no checkout of the course" in check.stderr, check.stderr
 
 
