@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 import torch
 
-from course_lib import paths
+from course_lib import artifacts, paths
 from course_lib import wh_experiment as E
 from course_lib.report import Report
 
@@ -58,14 +58,14 @@ def save(figures: dict, arrays: dict, seed: int, root: Path = paths.DATA) -> Non
 def load_results(root: Path = paths.DATA) -> tuple[dict, dict]:
     """(figures, arrays) as written by the last ``reproduce wh``."""
     figures = json.loads((root / RESULTS.name).read_text())["figures"]
-    with np.load(root / PROFILES.name) as f:
+    with artifacts.open_npz(root / PROFILES.name, "WH servo profiles") as f:
         arrays = {k: f[k] for k in f.files if k != "metadata"}
     return figures, arrays
 
 
 def load_network(root: Path = paths.DATA) -> E.NetworkMapping:
     """The network trained by the last ``reproduce wh``."""
-    with np.load(root / NETWORK.name) as f:
+    with artifacts.open_npz(root / NETWORK.name, "WH network") as f:
         return E.NetworkMapping.from_arrays({k: f[k] for k in f.files if k != "metadata"})
 
 
