@@ -42,10 +42,12 @@ def timeit(
 
 
 def run(only: str | None = None) -> dict[str, float]:
+    """Every benchmark whose entry contains ``only`` (all by default); ValueError if none does."""
+    chosen = [entry for entry in BENCHES if not only or only in entry]
+    if not chosen:
+        raise ValueError(f"--only {only!r} matches no benchmark; the entries are {list(BENCHES)}")
     figures: dict[str, float] = {}
-    for entry in BENCHES:
-        if only and only not in entry:
-            continue
+    for entry in chosen:
         module, func = entry.split(":")
         print(f"bench {entry} ...", file=sys.stderr)
         figures.update(getattr(importlib.import_module(module), func)())

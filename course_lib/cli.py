@@ -88,7 +88,11 @@ def _grade(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from course_lib import bench
 
-    figures = bench.run(args.only)
+    try:
+        figures = bench.run(args.only)
+    except ValueError as exc:
+        print(f"bench: {exc}", file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(figures, indent=2))
     else:
@@ -97,13 +101,24 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _seed(text: str) -> int:
+    """argparse type of ``--seed``: an integer ≥ 0 (numpy's SeedSequence refuses negatives)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {value}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m course_lib", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("reproduce", help="run a paper protocol at full size and write reports/")
     p.add_argument("target", help="all, wh, lr, or a section name (see the README)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_seed, default=0, help="the run's seed, an integer ≥ 0")
     p.add_argument(
         "--seeds",
         help="a sweep: seeds as 0-4 or 0,3,7, one Ray task each, aggregated over the seeds"

@@ -656,3 +656,22 @@ def test_wh_loaders_name_the_broken_file(tmp_path):
     np.savez(profiles, pickled=np.array([{"a": 1}], dtype=object))
     with raises(ArtifactError, f"{profiles} is not a valid WH servo profiles"):
         wh.load_results(tmp_path)  # an object array would need a pickle: refused
+
+
+@pytest.mark.parametrize("seed", ["-1", "1.5", "x"])
+def test_cli_refuses_a_bad_seed(seed, capsys):
+    from course_lib import cli
+
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["reproduce", "mapping", "--seed", seed])
+    assert (
+        exit_.value.code == 2
+        and "argument --seed: must be an integer ≥ 0" in capsys.readouterr().err
+    )
+
+
+def test_cli_bench_refuses_an_unknown_benchmark(capsys):
+    from course_lib import cli
+
+    assert cli.main(["bench", "--only", "nosuch"]) == 2
+    assert "--only 'nosuch' matches no benchmark" in capsys.readouterr().err
