@@ -112,6 +112,21 @@ def _seed(text: str) -> int:
     return value
 
 
+def _readme(args: argparse.Namespace) -> int:
+    from course_lib import paths, readme_figures
+
+    try:
+        fresh = readme_figures.update(args.readme, check=args.check)
+    except (ValueError, FileNotFoundError, paths.CheckoutNotFound) as exc:
+        print(f"readme: {exc}", file=sys.stderr)
+        return 2
+    if args.check and not fresh:
+        print("README's headline figures are stale: run `python -m course_lib readme`")
+        return 1
+    print("README's headline figures are up to date" if fresh else "rewrote README's figures")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m course_lib", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -152,6 +167,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--notebook-timeout", type=float, default=600.0, help="seconds per notebook")
     p.add_argument("--case-timeout", type=float, default=30.0, help="seconds per check case")
     p.set_defaults(func=_grade)
+
+    p = sub.add_parser("readme", help="write the README's headline figures from the sweep summary")
+    p.add_argument("--check", action="store_true", help="exit 1 if the README is stale")
+    p.add_argument("--readme", help="the README to write (default: the checkout's)")
+    p.set_defaults(func=_readme)
 
     p = sub.add_parser("bench", help="measure the cells' and learners' speed")
     p.add_argument("--json", action="store_true")
