@@ -145,3 +145,118 @@ def check_greedy_direction(answer, quiet: bool = False) -> grading.CheckResult:
     return grading.check_function(
         "greedy_direction", answer, _greedy_cases(), grading.close(), quiet=quiet
     )
+
+
+# ---------------------------------------------------------------- 4. the ε-greedy episode
+
+
+def reference_epsilon_greedy_episode(env, q_values, epsilon, rng, seed, max_steps):
+    """One episode with LR §VI-C's exploration: with probability ε (one ``rng.random()`` draw
+    per step) a uniform action ``rng.integers(n)``, else argmin_b Q(s, b); returns the actions,
+    the summed cost and the last step's outcome (``nfq.outcome_from_info``)."""
+
+    def policy(s):
+        q = np.asarray(q_values(s), float)
+        if epsilon > 0.0 and rng.random() < epsilon:
+            return int(rng.integers(len(q)))
+        return int(np.argmin(q))
+
+    ep = nfq.run_episode(env, policy, seed=seed, max_steps=max_steps)
+    return np.asarray(ep.transitions.actions, int), float(ep.cost), int(ep.outcome)
+
+
+def _toward_goal(s):
+    """Q(x, a) = distance to the toy's goal after the move: greedy walks to x = 0.4."""
+    return np.abs(float(np.asarray(s).ravel()[0]) + 0.15 * (np.arange(3) - 1) - 0.4)
+
+
+def _leftward(s):
+    """Q that always prefers 'left': greedy leaves the view (a failure)."""
+    return np.array([0.0, 0.5, 1.0])
+
+
+def _episode_cases() -> list[Case]:
+    from course_lib.reach1d import Reach1DConfig
+
+    cfg = Reach1DConfig(step=0.15, width=0.1, max_steps=40)
+    spec = [
+        (_toward_goal, 0.0, 0, 3, 40, "greedy on a Q that walks to the goal"),
+        (_leftward, 0.0, 0, 8, 40, "greedy on a Q that leaves the view"),
+        (_toward_goal, 0.2, 1, 11, 40, "ε = 0.2 (LR)"),
+        (_toward_goal, 0.5, 2, 12, 40, "ε = 0.5"),
+        (_leftward, 0.2, 3, 18, 40, "ε = 0.2, leaving the view"),
+        (_toward_goal, 1.0, 4, 8, 6, "ε = 1: every action random, 6-step limit"),
+    ]
+    cases = []
+    for q, eps, rng_seed, env_seed, steps, label in spec:
+        args = (cfg, q, eps, rng_seed, env_seed, steps)
+        cases.append(Case(args, _run_on_toy(reference_epsilon_greedy_episode, *args), label))
+    return cases
+
+
+def _run_on_toy(answer, cfg, q, eps, rng_seed, env_seed, steps):
+    """A fresh toy environment and generator per case, so every run sees the same draws."""
+    from course_lib.reach1d import Reach1DEnv
+
+    return answer(Reach1DEnv(cfg), q, eps, np.random.default_rng(rng_seed), env_seed, steps)
+
+
+def _same_episode(received, expected) -> bool:
+    try:
+        actions, cost, outcome = received
+        a = np.asarray(actions)
+        e_actions, e_cost, e_outcome = expected
+        return (
+            a.shape == e_actions.shape
+            and bool(np.all(a == e_actions))
+            and bool(np.isclose(float(cost), e_cost, rtol=1e-9, atol=1e-12))
+            and int(outcome) == e_outcome
+        )
+    except (TypeError, ValueError):
+        return False
+
+
+def _episode_wrong(argmax=False, explore_if_above=False, reward=False, no_stop=False, goal=False):
+    def episode(env, q_values, epsilon, rng, seed, max_steps):
+        obs, _ = env.reset(seed=seed)
+        actions, total, outcome = [], 0.0, nfq.CONTINUE
+        for _ in range(max_steps):
+            q = np.asarray(q_values(obs), float)
+            u = rng.random() if epsilon > 0.0 else 1.0
+            explore = (u >= epsilon) if explore_if_above and epsilon > 0.0 else (u < epsilon)
+            a = int(rng.integers(len(q))) if explore else int(q.argmax() if argmax else q.argmin())
+            obs, r, terminated, truncated, info = env.step(a)
+            actions.append(a)
+            total += r if reward else -r
+            outcome = nfq.GOAL if (goal and terminated) else nfq.outcome_from_info(terminated, info)
+            if (terminated and not no_stop) or truncated or obs is None:
+                break
+            if no_stop and terminated:
+                obs, _ = env.reset(seed=seed)  # carries on as if nothing had ended
+        return np.asarray(actions, int), total, outcome
+
+    return episode
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: reference_epsilon_greedy_episode,
+    wrong=[
+        lambda: _episode_wrong(argmax=True),  # greedy on rewards: argmax of a cost
+        lambda: _episode_wrong(explore_if_above=True),  # explores with probability 1 − ε
+        lambda: _episode_wrong(reward=True),  # sums rewards, not costs
+        lambda: _episode_wrong(no_stop=True),  # does not stop when the episode terminates
+        lambda: _episode_wrong(goal=True),  # every termination read as the goal
+    ],
+)
+def check_epsilon_greedy_episode(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(env, q_values, epsilon, rng, seed, max_steps)`` → (actions, cost, outcome)."""
+    func = answer if not callable(answer) else (lambda *args: _run_on_toy(answer, *args))
+    return grading.check_function(
+        "epsilon_greedy_episode",
+        func,
+        _episode_cases(),
+        _same_episode,
+        show_inputs=False,
+        quiet=quiet,
+    )
