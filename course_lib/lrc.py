@@ -187,6 +187,44 @@ class LongRangeController:
         return lrc
 
 
+class OffsetLRC:
+    """An LRC whose every target is shifted by a fixed table offset: an injected LRC error.
+
+    The shifted target is clipped into the box ``low`` … ``high`` (e.g. the cell's travel
+    limits), so that the arm can arrive and the move settles; :meth:`realised` says how much of
+    the offset survived the clip. Used to probe how large an LRC error LR Fig. 6 tolerates.
+    """
+
+    def __init__(
+        self,
+        lrc: LongRangeController,
+        offset: np.ndarray,
+        low: np.ndarray | None = None,
+        high: np.ndarray | None = None,
+    ):
+        self.lrc, self.config = lrc, lrc.config
+        self.offset = validate.array(offset, "offset (m, x and y)", (2,))
+        self.low = None if low is None else validate.array(low, "low", (3,))
+        self.high = None if high is None else validate.array(high, "high", (3,))
+        if self.low is not None and self.high is not None and np.any(self.low > self.high):
+            raise ValueError(f"low must not exceed high, got {self.low} and {self.high}")
+
+    def predict(self, table: np.ndarray) -> np.ndarray:
+        """The wrapped LRC's tool positions (…, 2), unshifted."""
+        return self.lrc.predict(table)
+
+    def target(self, table: np.ndarray) -> np.ndarray:
+        """The wrapped LRC's target moved by ``offset`` and clipped into the box."""
+        t = self.lrc.target(table) + np.append(self.offset, 0.0)
+        lo = -np.inf if self.low is None else self.low
+        hi = np.inf if self.high is None else self.high
+        return np.clip(t, lo, hi)
+
+    def realised(self, table: np.ndarray) -> np.ndarray:
+        """The offset (x, y) this table point's target actually gets after the clip."""
+        return self.target(table)[:2] - self.lrc.target(table)[:2]
+
+
 def train_lrc(pairs: Pairs, config: LRCConfig = LRCConfig()) -> LongRangeController:
     """Fit the 2–20–20–2 MLP to the pairs with full-batch Rprop, 300 epochs (LR §VII)."""
     if len(pairs) < 2:

@@ -37,6 +37,10 @@ SECTIONS: dict[str, tuple[str, str]] = {
         "course_lib.reproduce.lr_combined",
         "Chapters 07–08: LRC and the combined system (LR §VII–VIII)",
     ),
+    "lr-probes": (
+        "course_lib.reproduce.lr_probes",
+        "Chapters 07–08: Fig. 6 against a worse LRC, and the hand-over rules (LR §VII–VIII)",
+    ),
 }
 
 # group name -> sections; a section name is also accepted on the command line.

@@ -86,6 +86,23 @@ HEADLINES: dict[str, tuple[Headline, ...]] = {
         Headline("pursuit_success_rate_r10cm", "pursuit success at r = 10 cm"),
         Headline("robust_max_camera_error_deg", "largest camera error with ≥ 95 % success", 3.5),
     ),
+    "lr-probes": (
+        Headline(
+            "fig6_max_by_bias_cm/0", "Fig. 6 probe grid: worst distance, unbiased LRC", 0.8006
+        ),
+        Headline("fig6_max_by_bias_cm/16", "Fig. 6: worst distance, LRC biased 16 cm"),
+        Headline("fig6_below_0_9_by_bias_cm/16", "Fig. 6: positions below 0.9, LRC biased 16 cm"),
+        Headline("fig6_max_by_pairs/5", "Fig. 6: worst distance, LRC trained on 5 pairs"),
+        Headline(
+            "bound_first_reached_at_bias_cm", "smallest tested bias with a position ≥ 0.9 (cm)"
+        ),
+        Headline("handover/lrc bias/settle first", "hand-over, LRC bias: settle first"),
+        Headline("handover/lrc bias/take over at once", "hand-over, LRC bias: take over at once"),
+        Headline(
+            "handover/table noise/time_settle_minus_at_once_s",
+            "hand-over, table noise: time settle − at once (s)",
+        ),
+    ),
 }
 
 
