@@ -380,9 +380,9 @@ class NFQ:
 
         ``goal_states`` (Riedmiller 2005's hint-to-goal heuristic): every (goal state, action)
         pair joins the pattern set with target 0, the cost-to-go inside the goal region.
-        With ``config.fresh_fit`` the fit starts from the initial weights, not from Q_k: 1300
-        warm-started fits of 300 Rprop epochs (Δmax 50) let the SRC's weights grow to ~10⁶,
-        saturating the sigmoids until Q ties over all actions (measured, ``reproduce lr-src``).
+        With ``config.fresh_fit`` the fit starts from the initial weights, not from Q_k: over
+        many warm-started fits of 300 Rprop epochs (Δmax 50) the weights can grow until the
+        sigmoids saturate and Q ties over all actions, leaving the greedy action arbitrary.
         """
         if len(batch) == 0:
             raise ValueError("cannot update on an empty transition set")

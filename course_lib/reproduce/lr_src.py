@@ -1,27 +1,24 @@
 """LR §VI at full size: the grasp-success predictor, then the NFQ short-range controller.
 
 1. 189 real grasp tests over the hand camera's view train σ (2–30–1, Rprop 1000 epochs,
-   LR §VI-B); ours: σ is the mean of five such nets from different initial weights (one net
-   drew thin strips of σ ≥ θ round isolated successes, which the SRC then steered to: seed 0,
-   held-out precision 0.94 with one net, 1.0 with five); ``heldout`` fresh tests measure its
-   accuracy and the precision of σ ≥ θ.
+   LR §VI-B); ours: σ is the mean of five such nets from different initial weights, so that no
+   single net's thin strips of σ ≥ θ round isolated successes become goals; ``heldout`` fresh
+   tests measure its accuracy and the precision of σ ≥ θ.
 2. NFQ on ``JacoGraspEnv`` with c(s') from σ (LR §VI-A): 300 alternating greedy / ε-greedy
-   episodes, one update after each, then 1000 offline updates; the last 10 policies are kept
-   (LR §VI-C); episodes last at most 10 s (100 steps; LR do not say). Each update adds
-   Riedmiller 2005's hint-to-goal patterns (the last 50 goal states, every action, target 0).
-   Ours: each Q_{k+1} is fitted from the initial weights; warm-started fits grew the weights to
-   ~10⁶ and saturated Q into ties over the actions (measured on seed 0 with one predictor net
-   and 50-step episodes: success rate 0.30 warm-started, 0.65 with both changes). Also ours:
+   episodes, one update after each, then 1000 offline updates (LR §VI-C); episodes last at most
+   10 s (100 steps; LR do not say). Ours: each update adds Riedmiller 2005's hint-to-goal
+   patterns (the last 50 goal states, every action, target 0); each Q_{k+1} is fitted from the
+   initial weights, since warm-started fits let the weights grow until Q ties over the actions;
    σ's verdict counts only with the tool at the grasp tests' heights (8–12 cm), as the goal in
-   training and as the grasp signal; without that gate the SRC climbed and closed the fingers
-   where the image point no longer meant a rim grasp (8 of 9 failed grasps, 13.5–19.5 cm up).
+   training and as the grasp signal, because the same image point means another place on the
+   rim at another height.
 3. Selection (LR §VI-C,D): each kept policy from the same 10 starts with the bowl central,
    real grasp test at the end, aborted at its first failure; the candidates (all 10 grasped, or
    else the three best) are tested with the bowl displaced up to ±15 cm, and the best is LR's
-   choice. Ours: the SRC acts on the mean Q of all the kept policies (``nfq.MeanQ``; single
-   policies swing between iterations). Both are evaluated on the same fresh starts inside the
-   activation area over seven bowl positions; the SRC is mapped from a grid of starts relative
-   to the bowl (Fig. 5).
+   choice. Ours: the SRC acts on the mean Q of all the kept policies (``nfq.MeanQ``), because
+   single policies swing between iterations. Both are evaluated on the same fresh starts inside
+   the activation area over seven bowl positions; the SRC is mapped from a grid of starts
+   relative to the bowl (Fig. 5).
 
 Artifacts (``<out>/artifacts/``, or ``course_lib/data/`` with ``--update-artifacts``):
 ``lr_grasp_tests.npz``, ``lr_predictor.npz``, ``lr_src_policy.npz``, ``lr_src_results.json``.
@@ -65,14 +62,14 @@ class SRCProtocol:
     """The protocol's sizes; LR §VI's where the paper gives them."""
 
     predictor: success.SuccessConfig = success.SuccessConfig(ensemble=5)  # LR §VI-A,B; 5 nets
-    # LR §VI-C; ≤ 100 steps = 10 s per episode (seed 0, no height gate: 50 steps 0.58, 100 0.73);
+    # LR §VI-C; ≤ 100 steps = 10 s per episode (ours: far starts can still reach a zone);
     # Riedmiller 2005's hint-to-goal with the last 50 goal states; each Q fitted from the
-    # initial weights (ours: warm starts saturated the net)
+    # initial weights (ours: warm starts saturate the net)
     nfq: nfq.NFQConfig = nfq.NFQConfig(
         max_steps=100, hint_to_goal=50, fresh_fit=True, keep_policies=20
     )
     heights: tuple[float, float] = (0.08, 0.12)  # m: grasp-test heights around the 10 cm start
-    gate_heights: bool = True  # ours: σ counts only at ``heights`` (seed 0: 0.73 → 0.94)
+    gate_heights: bool = True  # ours: σ counts only at ``heights``
     selection_starts: int = 10  # LR §VI-C: starts per kept policy, bowl central
     displaced: tuple[float, ...] = (-0.15, -0.10, -0.05, 0.05, 0.10, 0.15)  # m, LR §VI-D
     displaced_starts: int = 10  # LR §VI-D: starts per displaced bowl position
