@@ -4,6 +4,9 @@
    block run one after another, so every intermediate stays in the first-level cache; products
    are register-blocked 4 units x P patterns, the gradient is summed lane-wise over the epoch.
    Unit counts are padded to multiples of 4 with zero weights, which the gradient ignores.
+   Subnormal floats are kept, slow as they are on saturated sigmoids: Rprop acts on the
+   gradient's sign, and flushing tiny gradients to zero changes the fit (measured: the 1-D
+   reach test's seeds 0 and 3 fell from 1.0 to 0.6 and 0.63 with flush-to-zero).
    The optimiser is torch.optim.Rprop's step (iRprop-). Built and loaded by fused_rprop.py;
    tests/test_nfq.py checks it against autograd and torch.optim.Rprop. */
 #include <math.h>

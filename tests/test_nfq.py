@@ -349,11 +349,16 @@ def test_hand_written_backprop_matches_autograd_rprop(
         np.testing.assert_allclose(v, reference.weights()[k], rtol=1e-4, atol=1e-6)
 
 
-def test_loading_the_fused_kernel_keeps_subnormal_floats():
+def test_the_fused_kernel_leaves_the_process_subnormal_floats():
     """The kernel is compiled with -ffast-math but linked without it: a library linked with it
-    sets flush-to-zero for the whole process, changing every float operation after it."""
-    if fused_rprop.library() is None:
+    sets flush-to-zero for the whole process, and a kernel may not change it around a fit."""
+    lib = fused_rprop.library()
+    if lib is None:
         pytest.skip("no working C compiler here: the fused kernel is not built")
+    params = np.zeros(13, np.float32)
+    fused_rprop.fit(
+        lib, [2, 3, 1], params, np.ones((5, 2)), np.zeros(5), 3, True, 0.1, (0.5, 1.2), (1e-6, 50.0)
+    )
     tiny = np.array([1e-39], np.float32) * np.float32(0.5)
     assert tiny[0] != 0.0
 
