@@ -186,3 +186,62 @@ def check_output_shift(answer, quiet: bool = False) -> grading.CheckResult:
         show_inputs=False,
         quiet=quiet,
     )
+
+
+# ---------------------------------------------------------------- observed directions (SVD)
+
+
+def reference_observed_directions(jacobian, rtol):
+    """How many motion directions a sensor group observes: the singular values of its Jacobian
+    (rows: sensor components, columns: motion components) above ``rtol`` × the largest."""
+    s = np.linalg.svd(np.asarray(jacobian, float), compute_uv=False)
+    return int(np.sum(s > rtol * s[0])) if s.size and s[0] > 0 else 0
+
+
+def _with_singular_values(values, rows, seed):
+    """A rows × 6 matrix with the given singular values and random orthonormal bases."""
+    rng = np.random.default_rng(seed)
+    u, _ = np.linalg.qr(rng.normal(size=(rows, rows)))
+    v, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    sigma = np.zeros((rows, 6))
+    sigma[np.arange(len(values)), np.arange(len(values))] = values
+    return u @ sigma @ v.T
+
+
+def _direction_cases() -> list[Case]:
+    images = [3.4, 2.5, 1.2, 0.9, 0.4, 0.03]
+    return [
+        Case((_with_singular_values(images, 8, 1), 0.05), 5, "8 × 6, one weak direction"),
+        Case(
+            (_with_singular_values(np.multiply(images, 100), 8, 2), 0.05), 5, "same, in 1/100 units"
+        ),
+        Case((_with_singular_values([2.0, 0.35, 0.35], 4, 3), 0.05), 3, "4 × 6: rank 3"),
+        Case(
+            (_with_singular_values([3.3, 2.6, 2.2, 0.9, 0.7, 0.5], 12, 4), 0.05), 6, "12 × 6: full"
+        ),
+        Case((_with_singular_values(images, 8, 5), 0.005), 6, "8 × 6 with rtol 0.005"),
+    ]
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: reference_observed_directions,
+    wrong=[
+        lambda: lambda j, rtol: int(np.linalg.matrix_rank(j)),  # the default tolerance: 6
+        lambda: lambda j, rtol: int(min(np.shape(j))),  # the shape, not the rank
+        lambda: lambda j, rtol: int(np.sum(np.linalg.svd(j, compute_uv=False) > rtol)),  # absolute
+        lambda: (
+            lambda j, rtol: int(np.sum(np.abs(np.linalg.eigvals(np.asarray(j)[:6, :6])) > rtol))
+        ),
+    ],
+)
+def check_observed_directions(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(jacobian, rtol)`` → the number of motion directions the sensors observe."""
+    return grading.check_function(
+        "observed_directions",
+        answer,
+        _direction_cases(),
+        grading.equal,
+        show_inputs=False,
+        quiet=quiet,
+    )
