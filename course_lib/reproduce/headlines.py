@@ -90,7 +90,7 @@ HEADLINES: dict[str, tuple[Headline, ...]] = {
         Headline(
             "fig6_max_by_bias_cm/0", "Fig. 6 probe grid: worst distance, unbiased LRC", 0.8006
         ),
-        Headline("fig6_max_by_bias_cm/16", "Fig. 6: worst distance, LRC biased 16 cm"),
+        Headline("fig6_max_by_bias_cm/8", "Fig. 6: worst distance, LRC biased 8 cm"),
         Headline("fig6_below_0_9_by_bias_cm/16", "Fig. 6: positions below 0.9, LRC biased 16 cm"),
         Headline("fig6_max_by_pairs/5", "Fig. 6: worst distance, LRC trained on 5 pairs"),
         Headline(
