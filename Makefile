@@ -26,8 +26,11 @@ test: $(STAMP)
 
 ## make test-kernels: the unit tests again on MKL's SSE4.2 kernels, which round differently from
 ## the default on every current x86-64 processor: a test that hangs on the last bit fails here.
-## (The tooling tests that run no learning or matrix product of their own are not repeated.)
-KERNEL_SKIP := test_lab_environment test_wheel test_nbgrader test_grade_cli test_release test_sweep
+## Not repeated: tests that run no torch arithmetic of their own (tooling, physics, closed forms in
+## NumPy, argument checks), since MKL_ENABLE_INSTRUCTIONS changes only PyTorch's kernels.
+KERNEL_SKIP := test_lab_environment test_wheel test_nbgrader test_grade_cli test_release \
+	test_sweep test_animation test_grading test_paths test_readme_figures test_bad_input \
+	test_rotations test_ibvs test_wh_cell test_jaco_cell
 test-kernels: $(STAMP)
 	MPLBACKEND=Agg MKL_ENABLE_INSTRUCTIONS=SSE4_2 $(PY) -m pytest -n 2 -q -p no:cacheprovider \
 		$(foreach t,$(KERNEL_SKIP),--ignore=tests/$(t).py) tests
