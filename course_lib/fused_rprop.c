@@ -4,9 +4,11 @@
    block run one after another, so every intermediate stays in the first-level cache; products
    are register-blocked 4 units x P patterns, the gradient is summed lane-wise over the epoch.
    Unit counts are padded to multiples of 4 with zero weights, which the gradient ignores.
-   Subnormal floats are kept, slow as they are on saturated sigmoids: Rprop acts on the
-   gradient's sign, and flushing tiny gradients to zero changes the fit (measured: the 1-D
-   reach test's seeds 0 and 3 fell from 1.0 to 0.6 and 0.63 with flush-to-zero).
+   Rprop acts on the gradient's sign only, so the kernel back-propagates 2^64 times the error
+   (exact: a power of two): on saturated sigmoids the deltas then stay normal floats instead
+   of subnormal ones, each of which costs a microcode assist (a 14k-pattern fit on random
+   targets: 1.07 -> 0.39 s). Flushing subnormals to zero instead would change the fit: a tiny
+   gradient's sign counts (measured: the 1-D reach test's seeds 0 and 3 fell from 1.0 to 0.6).
    The optimiser is torch.optim.Rprop's step (iRprop-). Built and loaded by fused_rprop.py;
    tests/test_nfq.py checks it against autograd and torch.optim.Rprop. */
 #include <math.h>
@@ -156,7 +158,7 @@ int nfq_fit(int layers, const int *dims, float *params, const float *xt, const f
     memset(act, 0, sizeof(float) * rows * P);
     memset(del, 0, sizeof(float) * rows * P);
     for (int i = 0; i < count; i++) step[i] = lr;
-    const float scale = 2.0f / (float)n;
+    const float scale = ldexpf(2.0f / (float)n, 64); /* dE/d(output) times 2^64, see above */
     for (int e = 0; e < epochs; e++) {
         for (int l = 0, at = 0; l < layers; l++) {   /* real -> padded parameters */
             const int in = dims[l], out = dims[l + 1], inp = dp[l];
