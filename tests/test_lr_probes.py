@@ -68,6 +68,14 @@ def test_a_bias_beyond_the_activation_radius_leaves_the_area(cell, model):
     assert d[radius - 0.03] <= 0.9 < d[radius + 0.02], d
 
 
+def test_sign_test_counts_discordant_attempts_and_matches_the_closed_form():
+    g, t = ["grasped", 1.0], ["timeout", 20.0]
+    r = probes.sign_test([t] * 5 + [g, g, t], [g] * 5 + [g, t, t])
+    assert (r["only_settle_first"], r["only_at_once"]) == (1, 5)
+    assert r["p_two_sided"] == pytest.approx(2 * (1 + 6) / 2**6)  # P(X ≤ 1), X ~ B(6, ½), twice
+    assert probes.sign_test([g, t], [g, t])["p_two_sided"] is None  # nothing to test
+
+
 @pytest.fixture(scope="module")
 def saved():
     return probes.load_results()
@@ -116,6 +124,7 @@ def test_committed_handover_figures_follow_from_their_attempts(saved):
         diff = [x[1] - y[1] for x, y in zip(a, b, strict=True) if x[0] == y[0] == "grasped"]
         t = hand["pooled"][c]["time_settle_minus_at_once"]
         assert t["pairs"] == len(diff) and t["mean_s"] == pytest.approx(np.mean(diff))
+        assert hand["pooled"][c]["grasped_by_one_rule"] == probes.sign_test(a, b)
 
 
 @pytest.mark.slow

@@ -40,6 +40,7 @@ STREAMS = {
     "subsets": 3,  # sub-stream (pairs, draw): which sweep pairs a reduced LRC is trained on
     "hand-over draws": 4,  # sub-stream (replicate): starts, bowls and bias directions
     "table noise": 5,  # sub-stream (replicate, attempt): the table camera's jitter
+    "heldout pairs": 6,  # tool positions of the pairs that measure each LRC's error
 }
 CONDITIONS = ("nominal", "lrc bias", "table noise")
 MODES = {"settle first": True, "take over at once": False}
@@ -280,6 +281,21 @@ def _paired_time(a: list, b: list) -> dict:
     return out
 
 
+def sign_test(a: list, b: list) -> dict:
+    """Paired outcomes: attempts grasped under only one rule, and the exact two-sided sign test
+    (McNemar's exact test) of "neither rule grasps more often" on them."""
+    from scipy.stats import binomtest
+
+    only_a = sum(x[0] == "grasped" != y[0] for x, y in zip(a, b, strict=True))
+    only_b = sum(y[0] == "grasped" != x[0] for x, y in zip(a, b, strict=True))
+    n = only_a + only_b
+    return {
+        "only_settle_first": int(only_a),
+        "only_at_once": int(only_b),
+        "p_two_sided": float(binomtest(only_b, n).pvalue) if n else None,
+    }
+
+
 def handover_probe(
     cell: Any,
     lrcs: _LRCs,
@@ -347,6 +363,7 @@ def handover_probe(
         pooled[condition]["outcome_differs"] = int(
             sum(x[0] != y[0] for x, y in zip(a, b, strict=True))
         )
+        pooled[condition]["grasped_by_one_rule"] = sign_test(a, b)
     return {"replicates": reps, "pooled": pooled}
 
 
@@ -457,7 +474,7 @@ def run(seed: int, report, protocol: ProbeProtocol | None = None) -> dict:
     config = lrc.LRCConfig()
     with JacoCell() as cell:
         pairs = lrc.collect_pairs(cell, config)
-        held = lrx.heldout_pairs(cell, config, 150, streams.rng("fig6 starts", 1))
+        held = lrx.heldout_pairs(cell, config, 150, streams.rng("heldout pairs"))
         lrcs = _LRCs(pairs, held, streams)
         radius = activation_radius(cell, reach=p.activation_reach)
         t_fig6 = time.perf_counter()
