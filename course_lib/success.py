@@ -34,7 +34,7 @@ class SuccessConfig:
     step_cost: float = 0.01  # LR §VI-A: cost of a state below the threshold
     ensemble: int = 1  # nets averaged into σ (LR: one); > 1 lowers σ where the nets disagree
     samples: int = 189  # LR §VI-B: grasp tests the predictor is trained on
-    heldout: int = 200  # fresh grasp tests it is measured on (the issue's ≥ 200)
+    heldout: int = 200  # fresh grasp tests the held-out figures are measured on
     seed: int = 0  # initial weights
 
     def __post_init__(self) -> None:

@@ -475,7 +475,7 @@ def versions() -> dict:
 
 
 def headline(lrc_res: dict, comb: dict, short: ShortRange, seconds: float) -> dict:
-    """The figures ``--json`` prints (names as in the issue)."""
+    """The headline figures ``--json`` prints, by the names the sweep summary uses."""
     r10 = comb["pursuit"].get("0.100")
     return {
         "lrc_pairs": lrc_res["pairs"],

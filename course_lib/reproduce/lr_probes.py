@@ -1,6 +1,6 @@
 """Probes that can fail: LR Fig. 6 against a worse LRC, and a hand-over test that discriminates.
 
-Two of LR's results come out right in this cell without testing anything (issue #16):
+Two of LR's results come out right in this cell without testing anything:
 
 - **Fig. 6** (LR §VII). The LRC errs by millimetres while the hand camera's activation area
   reaches 13–16 cm from the tool, so after every LRC move the bowl sits at the floor the camera's
@@ -506,7 +506,7 @@ def run(seed: int, report, protocol: ProbeProtocol | None = None) -> dict:
     report.artifact(RESULTS.name).write_text(json.dumps(results, indent=1) + "\n")
 
     report.text(
-        "Two probes that can fail (issue #16). LR Fig. 6 with an LRC made worse — a fixed bias "
+        "Two probes that can fail. LR Fig. 6 with an LRC made worse — a fixed bias "
         "on its targets, or fewer training pairs — and the two hand-over rules of the combined "
         f"system, paired, where the rule matters. SRC used: **{short.kind}**."
     )

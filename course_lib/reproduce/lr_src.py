@@ -80,11 +80,10 @@ class SRCProtocol:
     map_bowls: tuple[float, ...] = (-0.05, 0.0, 0.05)  # m: bowl positions of the Fig. 5 grid
     selected_from: int = 10  # LR §VI-C: the selection tests the last 10 kept policies
     # ours: the SRC acts on the mean Q of all kept policies (nfq.MeanQ, the last 20), not on the
-    # one LR's selection picks; single policies swing between iterations (seed 0, 30 kept, 105
-    # fresh starts: 38–103 successes each; the mean of the last 5/10/20/30: 104/102/104/104)
+    # one LR's selection picks, because single policies swing from one NFQ iteration to the next
     act_on_mean: bool = True
-    # torch threads (ours): two make a 14k-pattern NFQ fit ~1.25× faster here (0.46 → 0.37 s);
-    # the figures depend on the count (summation order), so it is part of the protocol
+    # torch threads (ours): the figures depend on the count (summation order), so it is part of
+    # the protocol
     threads: int = 2
 
     def __post_init__(self) -> None:
