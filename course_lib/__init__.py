@@ -20,7 +20,7 @@ def _register_envs() -> None:
     from gymnasium.envs.registration import register, registry
 
     if "course_lib/JacoGrasp-v0" not in registry:
-        register(id="course_lib/JacoGrasp-v0", entry_point="course_lib.cells.jaco_env:make")
+        register(id="course_lib/JacoGrasp-v0", entry_point="course_lib.lr.env:make")
 
 
 _register_envs()

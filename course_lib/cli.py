@@ -27,7 +27,8 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     """``reproduce TARGET --seeds 0-4``: one Ray task per seed, then the aggregate."""
-    from course_lib import paths, sweep
+    from course_lib.core import paths
+    from course_lib.reproduce import sweep
 
     try:
         seeds = sweep.parse_seeds(args.seeds)
@@ -44,7 +45,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _release(args: argparse.Namespace) -> int:
-    from course_lib import paths, release
+    from course_lib.core import paths
+    from course_lib.course import release
 
     try:
         if args.check:
@@ -67,7 +69,8 @@ def _release(args: argparse.Namespace) -> int:
 
 
 def _grade(args: argparse.Namespace) -> int:
-    from course_lib import batch_grade, paths
+    from course_lib.core import paths
+    from course_lib.course import batch_grade
 
     try:
         rows = batch_grade.grade_folder(
@@ -86,7 +89,7 @@ def _grade(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from course_lib import bench
+    from course_lib.course import bench
 
     try:
         figures = bench.run(args.only)
@@ -113,7 +116,8 @@ def _seed(text: str) -> int:
 
 
 def _readme(args: argparse.Namespace) -> int:
-    from course_lib import paths, readme_figures
+    from course_lib.core import paths
+    from course_lib.course import readme_figures
 
     try:
         fresh = readme_figures.update(args.readme, check=args.check)

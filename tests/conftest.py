@@ -18,7 +18,7 @@ settings.load_profile("course")
 @pytest.fixture(scope="module")
 def hand_cell():
     """A Jaco cell without the table camera (the short-range tasks need only the hand's)."""
-    from course_lib.cells.jaco import JacoCell
+    from course_lib.lr.cell import JacoCell
 
     with JacoCell(render_table=False) as c:
         yield c

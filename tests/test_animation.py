@@ -16,12 +16,13 @@ from hypothesis import given
 from hypothesis import strategies as st
 from PIL import Image
 
-from course_lib import animation as A
-from course_lib import servo, src
-from course_lib import wh_experiment as E
-from course_lib.cells import wh
-from course_lib.cells.jaco import action_towards
+from course_lib.core import servo
+from course_lib.lr import short_range
+from course_lib.lr.cell import action_towards
 from course_lib.reproduce import wh as R
+from course_lib.sim import animation as A
+from course_lib.wh import cell as wh
+from course_lib.wh import experiment as E
 
 FRAME = re.compile(r'frames\[(\d+)\] = "data:image/jpeg;base64,(.*?)"', re.S)
 
@@ -159,11 +160,11 @@ class Approach:
 def test_jaco_recording_follows_the_run_and_leaves_the_physics_unchanged(hand_cell, tmp_path):
     cell = hand_cell
     target = (0.065, 0.0, 0.08)
-    plain = src.run_src(cell, Approach(cell, target), (0.04, 0.03, 0.10), (0.0, 0.0))
+    plain = short_range.run_src(cell, Approach(cell, target), (0.04, 0.03, 0.10), (0.0, 0.0))
     plain_state = cell.data.qpos.copy()
     rec = A.Recorder({"tool": lambda c: c.tool_position.copy()})
     with rec.watching(cell):
-        run = src.run_src(cell, Approach(cell, target), (0.04, 0.03, 0.10), (0.0, 0.0))
+        run = short_range.run_src(cell, Approach(cell, target), (0.04, 0.03, 0.10), (0.0, 0.0))
     assert run.outcome == plain.outcome == "grasped" and run.steps == plain.steps > 3
     np.testing.assert_array_equal(cell.data.qpos, plain_state)  # bit for bit
     # frame 0 is the reset, then one per control period: the steps, then the grasp test's

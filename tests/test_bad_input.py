@@ -13,8 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from course_lib import rotations as rot
-from course_lib import validate
+from course_lib.core import rotations as rot
+from course_lib.core import validate
 
 FAST = settings(max_examples=40, deadline=None)
 
@@ -155,7 +155,7 @@ def test_shape_mismatches_name_both_arguments():
 
 
 def _net():
-    from course_lib import nets
+    from course_lib.core import nets
 
     return nets, nets.mlp([1, 4, 1], seed=0), np.linspace(0, 1, 12)[:, None]
 
@@ -183,7 +183,7 @@ def test_inputs_must_match_the_model(train):
 @FAST
 @given(st.one_of(non_integral, st.booleans(), st.text(max_size=2), st.none()))
 def test_mlp_sizes_must_be_integers(width):
-    from course_lib import nets
+    from course_lib.core import nets
 
     with raises(validate.ArgumentTypeError, "sizes[1]"):
         nets.mlp([3, width, 1])
@@ -204,7 +204,7 @@ def test_mlp_sizes_must_be_integers(width):
     ],
 )
 def test_rprop_config_fields(field, value):
-    from course_lib import nets
+    from course_lib.core import nets
 
     with raises(ValueError, field):
         nets.RpropConfig(**{field: value})
@@ -239,7 +239,7 @@ def test_unknown_loss_and_bad_weight_raise_before_training():
     ],
 )
 def test_jaco_config_names_the_field(field, value, exc):
-    from course_lib.cells.jaco import JacoConfig
+    from course_lib.lr.cell import JacoConfig
 
     with raises(exc, field):
         JacoConfig(**{field: value})
@@ -248,7 +248,7 @@ def test_jaco_config_names_the_field(field, value, exc):
 @FAST
 @given(st.floats(0.66, 1e6), st.floats(0, 2 * math.pi))
 def test_jaco_config_refuses_areas_beyond_the_reach(distance, angle):
-    from course_lib.cells.jaco import JacoConfig
+    from course_lib.lr.cell import JacoConfig
 
     centre = (distance * math.cos(angle), distance * math.sin(angle))
     with raises(ValueError, "out of its 0.65 m reach"):
@@ -271,7 +271,7 @@ def test_jaco_config_refuses_areas_beyond_the_reach(distance, angle):
     ],
 )
 def test_wh_cell_config_names_the_field(field, value, exc):
-    from course_lib.cells.wh import WHCellConfig
+    from course_lib.wh.cell import WHCellConfig
 
     with raises(exc, field):
         WHCellConfig(**{field: value})
@@ -279,7 +279,7 @@ def test_wh_cell_config_names_the_field(field, value, exc):
 
 @pytest.mark.parametrize("field", ["image_px", "range_mm", "range_quantum_mm"])
 def test_noise_model_fields_must_be_finite(field):
-    from course_lib.cells.wh import NoiseModel
+    from course_lib.wh.cell import NoiseModel
 
     with raises(ValueError, field):
         NoiseModel(**{field: math.nan})
@@ -288,8 +288,8 @@ def test_noise_model_fields_must_be_finite(field):
 def test_camera_names_the_size_not_the_gl_backend():
     import mujoco
 
-    from course_lib import paths
-    from course_lib.render import Camera
+    from course_lib.core import paths
+    from course_lib.sim.render import Camera
 
     model = mujoco.MjModel.from_xml_path(str(paths.SIMS / "wh_cell.xml"))
     with raises(validate.ArgumentTypeError, "width"):
@@ -301,7 +301,7 @@ def test_camera_names_the_size_not_the_gl_backend():
 
 
 def test_an_unreachable_start_pose_names_tool_xyz():
-    from course_lib.cells.jaco import JacoCell, JacoConfig
+    from course_lib.lr.cell import JacoCell, JacoConfig
 
     with JacoCell(JacoConfig(area_size=(0.35, 0.20, 0.60)), render_table=False) as cell:
         with raises(ValueError, "out of the arm's reach"):
@@ -313,7 +313,7 @@ def test_an_unreachable_start_pose_names_tool_xyz():
 
 
 def test_predictor_cost_fields():
-    from course_lib.cells.jaco_env import PredictorCost
+    from course_lib.lr.env import PredictorCost
 
     for kw, name in [
         ({"step_cost": math.inf}, "step_cost"),
@@ -328,7 +328,7 @@ def test_predictor_cost_fields():
 @FAST
 @given(st.one_of(non_finite, non_integral, st.booleans(), st.integers(max_value=0)))
 def test_env_max_steps_must_be_a_positive_integer(value):
-    from course_lib.cells.jaco_env import JacoGraspEnv
+    from course_lib.lr.env import JacoGraspEnv
 
     with raises(ValueError, "max_steps"):
         JacoGraspEnv(max_steps=value)
@@ -338,7 +338,7 @@ def test_env_max_steps_must_be_a_positive_integer(value):
 def test_env_refuses_render_modes_it_lacks_also_through_gym_make(mode):
     import gymnasium as gym
 
-    from course_lib.cells.jaco_env import JacoGraspEnv
+    from course_lib.lr.env import JacoGraspEnv
 
     with raises(ValueError, "render_mode"):
         JacoGraspEnv(render_mode=mode)
@@ -348,7 +348,7 @@ def test_env_refuses_render_modes_it_lacks_also_through_gym_make(mode):
 
 @pytest.fixture(scope="module")
 def env():
-    from course_lib.cells.jaco_env import JacoGraspEnv
+    from course_lib.lr.env import JacoGraspEnv
 
     e = JacoGraspEnv(cost=lambda obs: 0.01)  # a cost that forgets the goal flag
     yield e
@@ -382,13 +382,14 @@ def test_step_refuses_bools_and_a_cost_without_a_goal_flag(env):
 
 
 def _loaders():
-    from course_lib import lrc, nfq, success
-    from course_lib.cells.jaco import GraspMap
+    from course_lib.core import nfq
+    from course_lib.lr import long_range, success
+    from course_lib.lr.cell import GraspMap
 
     return {
         "success predictor": success.load_predictor,
         "Q-function policy": nfq.load_policy,
-        "long-range controller": lrc.LongRangeController.load,
+        "long-range controller": long_range.LongRangeController.load,
         "grasp map": GraspMap.load,
         "grasp-test set": success.load_grasp_tests,
     }
@@ -400,7 +401,7 @@ LOADERS = list(_loaders())
 @pytest.mark.parametrize("artifact", LOADERS)
 @pytest.mark.parametrize("content", [b"", b"PK\x03\x04 truncated", b"not a zip at all"])
 def test_unreadable_files_name_the_file_and_the_artifact(tmp_path, artifact, content):
-    from course_lib.artifacts import ArtifactError
+    from course_lib.core.artifacts import ArtifactError
 
     path = tmp_path / "broken.npz"
     path.write_bytes(content)
@@ -415,13 +416,13 @@ def test_a_missing_file_names_the_artifact(tmp_path, artifact):
 
 
 def test_swapped_policy_and_predictor_name_the_file():
-    from course_lib import src
-    from course_lib.artifacts import ArtifactError
+    from course_lib.core.artifacts import ArtifactError
+    from course_lib.lr import short_range
 
-    with raises(ArtifactError, f"{src.POLICY_PATH} is not a valid success predictor"):
-        src.load_src(policy=src.PREDICTOR_PATH, predictor=src.POLICY_PATH)
-    with raises(ArtifactError, f"{src.PREDICTOR_PATH} is not a Q-function policy"):
-        _loaders()["Q-function policy"](src.PREDICTOR_PATH)
+    with raises(ArtifactError, f"{short_range.POLICY_PATH} is not a valid success predictor"):
+        short_range.load_src(policy=short_range.PREDICTOR_PATH, predictor=short_range.POLICY_PATH)
+    with raises(ArtifactError, f"{short_range.PREDICTOR_PATH} is not a Q-function policy"):
+        _loaders()["Q-function policy"](short_range.PREDICTOR_PATH)
 
 
 def _copy_with(tmp_path, source, change):
@@ -442,8 +443,8 @@ def _copy_with(tmp_path, source, change):
     ],
 )
 def test_nan_weights_are_refused_at_load(tmp_path, source, artifact):
-    from course_lib import paths
-    from course_lib.artifacts import ArtifactError
+    from course_lib.core import paths
+    from course_lib.core.artifacts import ArtifactError
 
     def poison(arrays):
         key = next(k for k in arrays if k not in ("metadata", "history", "actions", "low", "high"))
@@ -455,8 +456,8 @@ def test_nan_weights_are_refused_at_load(tmp_path, source, artifact):
 
 
 def test_bad_json_and_wrong_shapes_name_the_file(tmp_path):
-    from course_lib import paths
-    from course_lib.artifacts import ArtifactError
+    from course_lib.core import paths
+    from course_lib.core.artifacts import ArtifactError
 
     def bad_json(arrays):
         arrays["metadata"] = np.array("{not json")
@@ -474,8 +475,8 @@ def test_bad_json_and_wrong_shapes_name_the_file(tmp_path):
 
 
 def test_a_pickled_array_is_refused(tmp_path):
-    from course_lib import paths
-    from course_lib.artifacts import ArtifactError
+    from course_lib.core import paths
+    from course_lib.core.artifacts import ArtifactError
 
     def pickled(arrays):
         arrays["x"] = np.array([{"evil": 1}], dtype=object)
@@ -489,7 +490,7 @@ def test_a_pickled_array_is_refused(tmp_path):
 
 
 def test_recursive_motion_accepts_numpy_tolerances():
-    from course_lib import servo
+    from course_lib.core import servo
 
     run = servo.recursive_motion(lambda s: -s, lambda x: x, [1.0], tol=np.float32(1e-6))
     assert run.converged
@@ -498,7 +499,7 @@ def test_recursive_motion_accepts_numpy_tolerances():
 @FAST
 @given(st.one_of(non_finite, st.floats(max_value=0.0), st.text(max_size=3), st.booleans()))
 def test_recursive_motion_tol_must_be_a_positive_number(tol):
-    from course_lib import servo
+    from course_lib.core import servo
 
     with raises(ValueError, "tol"):
         servo.recursive_motion(lambda s: -s, lambda x: x, [1.0], tol=tol)
@@ -507,21 +508,21 @@ def test_recursive_motion_tol_must_be_a_positive_number(tol):
 @FAST
 @given(st.one_of(non_finite, non_integral, st.booleans(), st.integers(max_value=-1)))
 def test_recursive_motion_max_steps_must_be_a_count(max_steps):
-    from course_lib import servo
+    from course_lib.core import servo
 
     with raises(ValueError, "max_steps"):
         servo.recursive_motion(lambda s: -s, lambda x: x, [1.0], max_steps=max_steps)
 
 
 def test_a_motion_of_the_wrong_size_is_blamed_on_the_mapping():
-    from course_lib import servo
+    from course_lib.core import servo
 
     with raises(ValueError, "mapping returned a motion of 2 entries for a start of 1"):
         servo.recursive_motion(lambda s: np.array([-s[0], 0.0]), lambda x: x, [1.0])
 
 
 def test_largest_stable_rho_validates_before_it_multiplies():
-    from course_lib import servo
+    from course_lib.core import servo
 
     with raises(ValueError, "J_f (2, 3) and J_g (2, 3)"):
         servo.largest_stable_rho(np.ones((2, 3)), np.ones((2, 3)))
@@ -539,7 +540,7 @@ def test_largest_stable_rho_validates_before_it_multiplies():
     ],
 )
 def test_servo_fields(make, name):
-    from course_lib import servo
+    from course_lib.core import servo
 
     with raises(ValueError, name):
         make(servo)
@@ -558,10 +559,10 @@ def test_servo_fields(make, name):
     ],
 )
 def test_mapping_world_fields(make, name):
-    from course_lib import mapping1d
+    from course_lib.wh import toy_worlds
 
     with raises(ValueError, name):
-        make(mapping1d)
+        make(toy_worlds)
 
 
 # ---------------------------------------------------------------- LR configs and helpers
@@ -580,14 +581,14 @@ def test_mapping_world_fields(make, name):
     ],
 )
 def test_success_config_fields(field, value):
-    from course_lib.success import SuccessConfig
+    from course_lib.lr.success import SuccessConfig
 
     with raises(ValueError, field):
         SuccessConfig(**{field: value})
 
 
 def test_success_helpers():
-    from course_lib import success
+    from course_lib.lr import success
 
     with raises(ValueError, "step_cost"):
         success.cost(0.5, step_cost=math.nan)
@@ -614,7 +615,7 @@ def test_success_helpers():
     ],
 )
 def test_lrc_config_fields(field, value):
-    from course_lib.lrc import LRCConfig
+    from course_lib.lr.long_range import LRCConfig
 
     with raises(ValueError, field):
         LRCConfig(**{field: value})
@@ -636,14 +637,14 @@ def test_lrc_config_fields(field, value):
     ],
 )
 def test_combined_fields(make, name):
-    from course_lib import combined
+    from course_lib.lr import combined
 
     with raises(ValueError, name):
         make(combined)
 
 
 def test_wh_loaders_name_the_broken_file(tmp_path):
-    from course_lib.artifacts import ArtifactError
+    from course_lib.core.artifacts import ArtifactError
     from course_lib.reproduce import wh
 
     network, profiles = tmp_path / wh.NETWORK.name, tmp_path / wh.PROFILES.name

@@ -2,8 +2,8 @@
 
 import pytest
 
-from course_lib.checks import load_all
-from course_lib.grading import FAILED, NOT_IMPLEMENTED, PASSED, not_implemented
+from course_lib.course.checks import load_all
+from course_lib.course.grading import FAILED, NOT_IMPLEMENTED, PASSED, not_implemented
 
 EXERCISES = load_all()
 

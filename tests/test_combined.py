@@ -7,15 +7,15 @@ from hypothesis import strategies as st
 from jaco_fake import FakeCell, FakeSRC, grasp_point
 from scipy.spatial.transform import Rotation
 
-from course_lib import combined, lrc
-from course_lib.combined import CombinedConfig, ImageNoise, Turntable
+from course_lib.lr import combined, long_range
+from course_lib.lr.combined import CombinedConfig, ImageNoise, Turntable
 
-CFG = lrc.LRCConfig(n_pairs=300, rows=8)
+CFG = long_range.LRCConfig(n_pairs=300, rows=8)
 
 
 @pytest.fixture(scope="module")
 def model():
-    return lrc.train_lrc(lrc.collect_pairs(FakeCell(), CFG), CFG)
+    return long_range.train_lrc(long_range.collect_pairs(FakeCell(), CFG), CFG)
 
 
 def attempt(cell, model, **kw):
@@ -53,8 +53,8 @@ def test_hand_over_lrc_then_src_then_grasp(model):
     first_src = modes.index(combined.SRC)
     assert result.lrc_frames > 0 and result.src_frames > 0
     # the SRC took over exactly when the object entered the activation area
-    assert all(lrc.hand_distance(f.hand) > 0.9 for f in result.frames[:first_src])
-    assert lrc.hand_distance(result.frames[first_src].hand) <= 0.9
+    assert all(long_range.hand_distance(f.hand) > 0.9 for f in result.frames[:first_src])
+    assert long_range.hand_distance(result.frames[first_src].hand) <= 0.9
     # the last frame is the one on which the predictor fired; the time stops there
     assert result.frames[-1].sigma >= 0.95 and all(
         f.sigma is None or f.sigma < 0.95 for f in result.frames[:-1]
@@ -190,7 +190,7 @@ def test_camera_error_degrades_the_lrc(model):
         cell = FakeCell()
         combined.rotate_table_camera(cell, np.array([0.0, 1.0, 0.0]), deg)
         cell.reset(tool_xyz=(0.1, 0.05, 0.15), bowl_xy=(-0.05, 0.0))
-        return lrc.run_lrc_move(cell, model).hand_distance
+        return long_range.run_lrc_move(cell, model).hand_distance
 
     d = [final_distance(deg) for deg in (0.0, 2.0, 5.0)]
     assert d[0] < d[1] < d[2]

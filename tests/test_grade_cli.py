@@ -7,7 +7,7 @@ import sys
 import nbformat
 import pytest
 
-from course_lib import batch_grade, release
+from course_lib.course import batch_grade, release
 
 pytestmark = pytest.mark.slow
 
@@ -57,7 +57,9 @@ def released(tmp_path_factory):
     (root / "solutions").mkdir()
     nb = nbformat.v4.new_notebook()
     nb.cells = [
-        nbformat.v4.new_code_cell("import numpy as np\n\nfrom course_lib.checks import ch00"),
+        nbformat.v4.new_code_cell(
+            "import numpy as np\n\nfrom course_lib.course.checks import ch00"
+        ),
         nbformat.v4.new_code_cell(ANSWER_1),
         nbformat.v4.new_code_cell(CHECK_1),
         nbformat.v4.new_code_cell(ANSWER_2),

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from course_lib import grading
-from course_lib.grading import FAILED, NOT_IMPLEMENTED, PASSED, Case
+from course_lib.course import grading
+from course_lib.course.grading import FAILED, NOT_IMPLEMENTED, PASSED, Case
 
 CASES = [Case((2.0,), 4.0, "two"), Case((np.array([1.0, 3.0]),), np.array([1.0, 9.0]))]
 

@@ -7,9 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from course_lib import ibvs, rotations
-from course_lib import wh_experiment as E
-from course_lib.cells import wh
+from course_lib.core import rotations
+from course_lib.wh import cell as wh
+from course_lib.wh import experiment as E
+from course_lib.wh import ibvs
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from course_lib import colour
-from course_lib.cells.jaco import JacoCell, JacoConfig, Observation
+from course_lib.lr.cell import JacoCell, JacoConfig, Observation
+from course_lib.vision import colour
 
 BOWL_RGB = (242, 64, 13)  # the bowl material's colour, as rendered unlit
 GREY = (120, 120, 125)

@@ -6,8 +6,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import course_lib  # noqa: F401  (registers course_lib/JacoGrasp-v0)
-from course_lib.cells.jaco import Observation
-from course_lib.cells.jaco_env import (
+from course_lib.lr.cell import Observation
+from course_lib.lr.env import (
     STAY,
     JacoGraspEnv,
     PredictorCost,

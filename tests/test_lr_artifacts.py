@@ -9,15 +9,21 @@ import numpy as np
 import pytest
 import torch
 
-from course_lib import nfq, src, success
-from course_lib.cells.jaco_env import action_to_direction
+from course_lib.core import nfq
+from course_lib.lr import short_range, success
+from course_lib.lr.env import action_to_direction
 from course_lib.reproduce import lr_src
 
 torch.set_num_threads(1)
 
 
 def test_artifacts_are_committed():
-    for path in (lr_src.RESULTS_FILE, lr_src.TESTS_FILE, src.POLICY_PATH, src.PREDICTOR_PATH):
+    for path in (
+        lr_src.RESULTS_FILE,
+        lr_src.TESTS_FILE,
+        short_range.POLICY_PATH,
+        short_range.PREDICTOR_PATH,
+    ):
         assert path.exists(), f"{path.name} missing: run `python -m course_lib reproduce lr-src`"
 
 
@@ -27,7 +33,7 @@ def results():
 
 
 def test_predictor_reproduces_its_stored_heldout_figures(results):
-    predictor = success.load_predictor(src.PREDICTOR_PATH)
+    predictor = success.load_predictor(short_range.PREDICTOR_PATH)
     train, held, meta = success.load_grasp_tests(lr_src.TESTS_FILE)
     figures = results["figures"]
     assert len(train) == figures["predictor_samples"] == predictor.config.samples
@@ -50,19 +56,19 @@ def test_stored_grasp_tests_give_the_same_labels(hand_cell):
 
 
 def test_committed_src_still_grasps_from_stored_starts(hand_cell, results):
-    controller = src.load_src()
+    controller = short_range.load_src()
     assert controller.q.metadata["src_success_rate"] == results["figures"]["src_success_rate"]
     assert controller.q.metadata["policy"] == results["figures"]["src_policy"]
     if results["figures"]["src_policy"].startswith("mean"):
         assert isinstance(controller.q, nfq.MeanQ)
     stored = results["final"][::15][:7]  # one start per bowl position
-    rerun = [src.run_src(hand_cell, controller, r["start"], r["bowl"]) for r in stored]
+    rerun = [short_range.run_src(hand_cell, controller, r["start"], r["bowl"]) for r in stored]
     before = sum(r["outcome"] == "grasped" for r in stored)
     after = sum(r.success for r in rerun)
     assert after >= before - 1, ([r["outcome"] for r in stored], [r.outcome for r in rerun])
 
 
 def test_policy_actions_are_the_environment_s_directions():
-    q = nfq.load_policy(src.POLICY_PATH)
+    q = nfq.load_policy(short_range.POLICY_PATH)
     for i in range(27):
         np.testing.assert_array_equal(q.actions[i], action_to_direction(i))

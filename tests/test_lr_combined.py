@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from course_lib import combined, lrc
-from course_lib.cells.jaco import JacoCell
+from course_lib.lr import combined, long_range
+from course_lib.lr.cell import JacoCell
 from course_lib.reproduce import lr_combined as lrx
 
 
@@ -21,19 +21,19 @@ def saved():
 
 @pytest.fixture(scope="module")
 def model():
-    return lrc.LongRangeController.load(lrx.LRC_WEIGHTS)
+    return long_range.LongRangeController.load(lrx.LRC_WEIGHTS)
 
 
 def test_committed_lrc_predicts_fresh_pairs(cell, model, saved):
     held = lrx.heldout_pairs(cell, model.config, 12, np.random.default_rng(123))
     assert len(held) == 12 and held.missed == 0
-    err = lrc.prediction_error(model, held)
+    err = long_range.prediction_error(model, held)
     assert np.median(err) < max(3 * saved["lrc"]["heldout_median_error_m"], 0.005)
     assert saved["lrc"]["heldout_median_error_m"] < 0.01  # the stored figure itself: < 1 cm
 
 
 def test_committed_artifacts_describe_themselves(model, saved):
-    assert model.config == lrc.LRCConfig(seed=saved["seed"])
+    assert model.config == long_range.LRCConfig(seed=saved["seed"])
     assert model.metadata["command"] == saved["command"] and "mujoco" in saved["versions"]
     with np.load(lrx.LRC_PAIRS) as f:
         assert len(f["table"]) == saved["headline"]["lrc_pairs"] == 758

@@ -4,8 +4,8 @@ committed results' figures derived from their own raw records."""
 import numpy as np
 import pytest
 
-from course_lib import combined, lrc
-from course_lib.cells.jaco import JacoCell
+from course_lib.lr import combined, long_range
+from course_lib.lr.cell import JacoCell
 from course_lib.reproduce import lr_combined as lrx
 from course_lib.reproduce import lr_probes as probes
 
@@ -18,18 +18,18 @@ def cell():
 
 @pytest.fixture(scope="module")
 def model():
-    return lrc.LongRangeController.load(lrx.LRC_WEIGHTS)
+    return long_range.LongRangeController.load(lrx.LRC_WEIGHTS)
 
 
 def test_offset_lrc_shifts_then_clips(model):
     point = np.array([0.0, 0.0])
     base = model.target(point)
-    shifted = lrc.OffsetLRC(model, (0.03, -0.02))
+    shifted = long_range.OffsetLRC(model, (0.03, -0.02))
     np.testing.assert_allclose(shifted.target(point), base + [0.03, -0.02, 0.0])
     np.testing.assert_allclose(shifted.realised(point), [0.03, -0.02])
     np.testing.assert_allclose(shifted.predict(point), model.predict(point))
     lo, hi = base - 0.01, base + 0.01
-    clipped = lrc.OffsetLRC(model, (0.05, 0.0), lo, hi)
+    clipped = long_range.OffsetLRC(model, (0.05, 0.0), lo, hi)
     np.testing.assert_allclose(clipped.target(point), base + [0.01, 0.0, 0.0])
     np.testing.assert_allclose(clipped.realised(point), [0.01, 0.0], atol=1e-12)
     assert clipped.config is model.config  # run_lrc_move reads its settle tolerance there
@@ -37,9 +37,9 @@ def test_offset_lrc_shifts_then_clips(model):
 
 def test_offset_lrc_and_protocol_name_bad_input(model):
     with pytest.raises(ValueError, match="offset"):
-        lrc.OffsetLRC(model, (0.1, 0.0, 0.0))
+        long_range.OffsetLRC(model, (0.1, 0.0, 0.0))
     with pytest.raises(ValueError, match="low must not exceed high"):
-        lrc.OffsetLRC(model, (0.0, 0.0), np.ones(3), np.zeros(3))
+        long_range.OffsetLRC(model, (0.0, 0.0), np.ones(3), np.zeros(3))
     with pytest.raises(ValueError, match="biases"):
         probes.ProbeProtocol(biases=(0.08, 0.04))
     with pytest.raises(ValueError, match="train_sizes"):
@@ -61,8 +61,10 @@ def test_a_bias_beyond_the_activation_radius_leaves_the_area(cell, model):
     d = {}
     for r in (radius - 0.03, radius + 0.02):
         cell.reset(tool_xyz=(0.05, 0.05, 0.15), bowl_xy=(0.0, 0.0))
-        biased = lrc.OffsetLRC(model, (-r, 0.0), cell.config.travel_low, cell.config.travel_high)
-        move = lrc.run_lrc_move(cell, biased)
+        biased = long_range.OffsetLRC(
+            model, (-r, 0.0), cell.config.travel_low, cell.config.travel_high
+        )
+        move = long_range.run_lrc_move(cell, biased)
         assert move.settled
         d[r] = move.hand_distance
     assert d[radius - 0.03] <= 0.9 < d[radius + 0.02], d

@@ -8,17 +8,17 @@ from hypothesis import given
 from hypothesis import strategies as st
 from jaco_fake import FakeCell
 
-from course_lib import lrc
-from course_lib.lrc import LRCConfig
+from course_lib.lr import long_range
+from course_lib.lr.long_range import LRCConfig
 
 SMALL = LRCConfig(n_pairs=300, rows=8)
 
 
 @pytest.fixture(scope="module")
 def trained():
-    pairs = lrc.collect_pairs(FakeCell(), SMALL)
+    pairs = long_range.collect_pairs(FakeCell(), SMALL)
     train, held = pairs.split(0.25, np.random.default_rng(0))
-    return lrc.train_lrc(train, SMALL), train, held
+    return long_range.train_lrc(train, SMALL), train, held
 
 
 @pytest.mark.parametrize(
@@ -47,7 +47,7 @@ def test_paper_defaults():
 
 def test_sweep_path_is_an_even_lawn_mower_over_the_area():
     cfg = LRCConfig()
-    path = lrc.sweep_path(cfg)
+    path = long_range.sweep_path(cfg)
     assert path.shape == (758, 2)
     np.testing.assert_allclose(path[0], [-0.15, -0.10])
     assert np.all(np.abs(path[:, 0]) <= 0.15 + 1e-12) and np.all(np.abs(path[:, 1]) <= 0.10 + 1e-12)
@@ -60,30 +60,30 @@ def test_sweep_path_is_an_even_lawn_mower_over_the_area():
 
 def test_collection_records_visible_pairs_and_counts_misses():
     cell = FakeCell()
-    pairs = lrc.collect_pairs(cell, SMALL, n=50)
+    pairs = long_range.collect_pairs(cell, SMALL, n=50)
     assert len(pairs) == 50 and pairs.missed == 0
     assert np.all(np.abs(pairs.table) <= 1.0)
     cell.table_blind = True
     # reset() inside collect_pairs keeps the blindness: nothing is recorded, all are misses
-    blind = lrc.collect_pairs(cell, SMALL, n=20)
+    blind = long_range.collect_pairs(cell, SMALL, n=20)
     assert len(blind) == 0 and blind.missed == 20
 
 
 def test_lrc_predicts_held_out_pairs(trained):
     model, train, held = trained
     assert model.history[-1] < 0.05 * model.history[0]  # Rprop converged
-    err = lrc.prediction_error(model, held)
+    err = long_range.prediction_error(model, held)
     assert np.median(err) < 0.005 and err.max() < 0.02, err  # metres
     # an untrained network of the same shape is far worse: the check can fail
-    untrained = lrc.train_lrc(train, dataclasses.replace(SMALL, epochs=1))
-    assert np.median(lrc.prediction_error(untrained, held)) > 5 * np.median(err)
+    untrained = long_range.train_lrc(train, dataclasses.replace(SMALL, epochs=1))
+    assert np.median(long_range.prediction_error(untrained, held)) > 5 * np.median(err)
 
 
 def test_save_and_load_round_trip(trained, tmp_path):
     model, _, held = trained
     path = tmp_path / "lrc.npz"
     model.save(path, seed=0)
-    again = lrc.LongRangeController.load(path)
+    again = long_range.LongRangeController.load(path)
     np.testing.assert_array_equal(again.predict(held.table), model.predict(held.table))
     assert again.config == model.config and again.metadata["seed"] == 0
 
@@ -98,11 +98,11 @@ def test_predict_rejects_bad_points(trained):
 
 @given(st.lists(st.floats(-1, 1), min_size=2, max_size=2))
 def test_hand_distance_is_the_max_norm(p):
-    assert lrc.hand_distance(np.array(p)) == max(abs(p[0]), abs(p[1]))
+    assert long_range.hand_distance(np.array(p)) == max(abs(p[0]), abs(p[1]))
 
 
 def test_hand_distance_of_invisible_object_is_infinite():
-    assert lrc.hand_distance(None) == float("inf")
+    assert long_range.hand_distance(None) == float("inf")
 
 
 def test_lrc_moves_bring_the_object_into_the_activation_area(trained):
@@ -113,7 +113,7 @@ def test_lrc_moves_bring_the_object_into_the_activation_area(trained):
     starts = np.column_stack(
         [rng.uniform(-0.17, 0.17, n), rng.uniform(-0.1, 0.1, n), rng.uniform(0.05, 0.2, n)]
     )
-    results = lrc.evaluate_lrc(FakeCell(), model, bowls, starts)
+    results = long_range.evaluate_lrc(FakeCell(), model, bowls, starts)
     assert all(r.settled for r in results)
     assert max(r.hand_distance for r in results) < 0.9
 
@@ -123,7 +123,7 @@ def test_table_fault_holds_the_arm_still(trained):
     cell = FakeCell()
     cell.reset(tool_xyz=(0.1, 0.05, 0.15), bowl_xy=(-0.1, 0.0))
     cell.table_blind = True
-    result = lrc.run_lrc_move(cell, model)
+    result = long_range.run_lrc_move(cell, model)
     assert not result.settled and result.table_faults == len(result.trace) > 0
     np.testing.assert_allclose(cell.tool_position, [0.1, 0.05, 0.15])
 
@@ -132,32 +132,32 @@ def test_affine_fit_recovers_an_affine_map():
     rng = np.random.default_rng(2)
     x = rng.uniform(-1, 1, (50, 2))
     A, b = np.array([[0.1, 0.02], [-0.03, 0.08]]), np.array([0.01, -0.02])
-    A_fit, b_fit = lrc.affine_fit(x, x @ A.T + b)
+    A_fit, b_fit = long_range.affine_fit(x, x @ A.T + b)
     np.testing.assert_allclose(A_fit, A, atol=1e-12)
     np.testing.assert_allclose(b_fit, b, atol=1e-12)
     with pytest.raises(ValueError, match="shape"):
-        lrc.affine_fit(x, x[:, :1])
+        long_range.affine_fit(x, x[:, :1])
 
 
 def test_worst_direction_against_an_explicit_svd():
     # a camera that resolves x at 8 units/m and y only at 2 units/m
-    d, ratio = lrc.worst_direction(np.diag([8.0, 2.0]))
+    d, ratio = long_range.worst_direction(np.diag([8.0, 2.0]))
     np.testing.assert_allclose(d, [0.0, 1.0])
     assert ratio == pytest.approx(0.25)
     R = np.array([[np.cos(0.3), -np.sin(0.3)], [np.sin(0.3), np.cos(0.3)]])
-    d, ratio = lrc.worst_direction(R @ np.diag([8.0, 2.0]) @ R.T)
+    d, ratio = long_range.worst_direction(R @ np.diag([8.0, 2.0]) @ R.T)
     np.testing.assert_allclose(abs(d @ R[:, 1]), 1.0)
     assert ratio == pytest.approx(0.25)
 
 
 def test_fake_table_camera_resolves_depth_worst():
-    pairs = lrc.collect_pairs(FakeCell(), SMALL, n=100)
-    d, ratio = lrc.worst_direction(lrc.image_jacobian(pairs))
+    pairs = long_range.collect_pairs(FakeCell(), SMALL, n=100)
+    d, ratio = long_range.worst_direction(long_range.image_jacobian(pairs))
     assert abs(d[1]) > 0.9 and ratio < 0.9  # the fake camera looks along +y
 
 
 def test_activation_extent_matches_the_fake_cameras_closed_form():
     # fake hand camera at z = 0.1: ι = (offset − (0.02, 0.01)) / 0.1; |ι| ≤ 0.9 ⟺ offset − c ∈ ±0.09
-    ext = lrc.activation_extent(FakeCell(), height=0.10, reach=(0.15, 0.10), tol=1e-4)
+    ext = long_range.activation_extent(FakeCell(), height=0.10, reach=(0.15, 0.10), tol=1e-4)
     assert ext["+x"] == pytest.approx(0.11, abs=1e-3) and ext["-x"] == pytest.approx(0.07, abs=1e-3)
     assert ext["+y"] == pytest.approx(0.10, abs=1e-3) and ext["-y"] == pytest.approx(0.08, abs=1e-3)

@@ -1,4 +1,4 @@
-"""course_lib.mapping1d: closed-form worlds, learned mappings, and their fixed points."""
+"""course_lib.wh.toy_worlds: closed-form worlds, learned mappings, and their fixed points."""
 
 import numpy as np
 import pytest
@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
-from course_lib import mapping1d as m1
-from course_lib import servo
+from course_lib.core import servo
+from course_lib.wh import toy_worlds as m1
 
 torch.set_num_threads(1)
 PAN = m1.PanCamera()

@@ -15,7 +15,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from course_lib import paths, release
+from course_lib.core import paths
+from course_lib.course import release
 
 pytestmark = pytest.mark.slow
 

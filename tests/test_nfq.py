@@ -1,4 +1,4 @@
-"""NFQ (course_lib.nfq): pattern-set targets, the batched Q, a tiny MDP solved by value
+"""NFQ (course_lib.core.nfq): pattern-set targets, the batched Q, a tiny MDP solved by value
 iteration, and a 1-D reach task."""
 
 import dataclasses
@@ -12,9 +12,9 @@ from gymnasium.utils.env_checker import check_env
 from hypothesis import given
 from hypothesis import strategies as st
 
-from course_lib import fused_rprop, nfq
-from course_lib.nets import RpropConfig
-from course_lib.reach1d import Reach1DConfig, Reach1DEnv
+from course_lib.core import fused_rprop, nfq
+from course_lib.core.nets import RpropConfig
+from course_lib.lr.toy_reach import Reach1DConfig, Reach1DEnv
 
 torch.set_num_threads(1)
 

@@ -1,10 +1,10 @@
-"""course_lib.parallel and the parallel grasp tests: the same results as the serial loop."""
+"""course_lib.core.parallel and the parallel grasp tests: the same results as the serial loop."""
 
 import numpy as np
 import pytest
 
-from course_lib import parallel
-from course_lib.cells.jaco import grasp_map
+from course_lib.core import parallel
+from course_lib.lr.cell import grasp_map
 
 
 def _square(v: int) -> int:
@@ -57,19 +57,20 @@ def test_parallel_grasp_map_equals_the_serial_one(hand_cell):
 
 def test_parallel_src_evaluation_equals_the_serial_one(hand_cell):
     """The committed SRC from three starts: lr-src's evaluation on two workers returns
-    src.evaluate's runs (outcomes, steps, hand and tool paths, lifts) in start order."""
-    from course_lib import nfq, paths, src, success
+    short_range.evaluate's runs (outcomes, steps, hand and tool paths, lifts) in start order."""
+    from course_lib.core import nfq, paths
+    from course_lib.lr import short_range, success
     from course_lib.reproduce import lr_src
 
     q = nfq.load_policy(paths.DATA / "lr_src_policy.npz")
     predictor = success.load_predictor(paths.DATA / "lr_predictor.npz")
-    controller = src.ShortRangeController(q, predictor, lr_src.SRCProtocol().heights)
+    controller = short_range.ShortRangeController(q, predictor, lr_src.SRCProtocol().heights)
     starts = [
         ((-0.03, 0.02, 0.1), (0.0, 0.0)),
         ((0.06, -0.04, 0.1), (0.05, 0.0)),
         ((-0.01, 0.05, 0.1), (-0.05, 0.0)),
     ]
-    serial = src.evaluate(hand_cell, controller, starts)
+    serial = short_range.evaluate(hand_cell, controller, starts)
     spread = lr_src.evaluate(hand_cell, controller, starts, "test", workers=2)
     assert len({len(r.tool) for r in serial.runs}) > 1  # different paths: a reordering would show
     assert len(spread.runs) == len(serial.runs)

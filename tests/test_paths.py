@@ -5,13 +5,14 @@ import sys
 
 import pytest
 
-from course_lib import paths, reproduce
+from course_lib import reproduce
+from course_lib.core import paths
 
 
 def test_checkout_folders_are_found_from_the_working_tree(tmp_path, monkeypatch):
     root = paths.checkout_root()
     assert (root / "solutions").is_dir() and paths.solutions() == root / "solutions"
-    monkeypatch.chdir(root / "course_lib" / "checks")  # any folder inside the checkout
+    monkeypatch.chdir(root / "course_lib" / "course" / "checks")  # any folder inside the checkout
     assert paths.checkout_root() == root
     # outside a checkout, with the package not installed from one (as from a wheel)
     monkeypatch.chdir(tmp_path)

@@ -2,8 +2,8 @@
 
 import pytest
 
-from course_lib import readme_figures as rf
-from course_lib import sweep
+from course_lib.course import readme_figures as rf
+from course_lib.reproduce import sweep
 
 SUMMARY = {
     "lr-src": {

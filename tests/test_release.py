@@ -5,7 +5,8 @@ import sys
 import nbformat
 import pytest
 
-from course_lib import paths, release
+from course_lib.core import paths
+from course_lib.course import release
 
 SOLUTION = '''def f(x):
     """Square."""

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from course_lib import rotation_continuity as rc
-from course_lib import rotation_learning as rl
-from course_lib import rotations as rot
-from course_lib.rotation_table import table_one, verdict
+from course_lib.core import rotations as rot
+from course_lib.wh import rotation_continuity as rc
+from course_lib.wh import rotation_learning as rl
+from course_lib.wh.rotation_table import table_one, verdict
 
 CFG = rc.ProbeConfig(n_pairs=800)
 S = np.deg2rad(CFG.separation_deg)

@@ -1,4 +1,4 @@
-"""course_lib.rotations against SciPy's Rotation, closed forms and properties."""
+"""course_lib.core.rotations against SciPy's Rotation, closed forms and properties."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
-from course_lib import rotations as rot
+from course_lib.core import rotations as rot
 
 N = 10_000
 SCIPY = Rotation.random(N, random_state=12345)

@@ -1,11 +1,11 @@
-"""Named random streams (course_lib.seeding): every draw follows the run seed, and a count in
+"""Named random streams (course_lib.core.seeding): every draw follows the run seed, and a count in
 one stream never moves the draws of another."""
 
 import numpy as np
 import pytest
 
-from course_lib import seeding
-from course_lib import wh_experiment as E
+from course_lib.core import seeding
+from course_lib.wh import experiment as E
 
 NAMES = {"samples": 1, "starts": 2, "weights": 3}
 

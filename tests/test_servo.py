@@ -1,4 +1,5 @@
-"""course_lib.servo against closed forms: fixed points by root finding, linear stability, shifts."""
+"""course_lib.core.servo against closed forms: fixed points by root finding, linear stability,
+shifts."""
 
 import numpy as np
 import pytest
@@ -6,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
-from course_lib import servo
-from course_lib.servo import SensorFault, StepRule, recursive_motion
+from course_lib.core import servo
+from course_lib.core.servo import SensorFault, StepRule, recursive_motion
 
 F, BEARING = 400.0, 0.2
 

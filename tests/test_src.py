@@ -1,10 +1,12 @@
-"""The short-range controller's glue (course_lib.src) on the Jaco cell, with stand-in parts."""
+"""The short-range controller's glue (course_lib.lr.short_range) on the Jaco cell, with stand-in
+parts."""
 
 import numpy as np
 import pytest
 import torch
 
-from course_lib import nfq, src, success
+from course_lib.core import nfq
+from course_lib.lr import short_range, success
 
 torch.set_num_threads(1)
 
@@ -23,9 +25,9 @@ class ZonePredictor(success.SuccessPredictor):
 
 
 def test_state_bounds_contain_the_states_met_over_the_area(hand_cell):
-    low, high = src.state_bounds(hand_cell)
+    low, high = short_range.state_bounds(hand_cell)
     rng = np.random.default_rng(0)
-    for tool in src.start_poses(hand_cell, (0.0, 0.0), 5, rng):
+    for tool in short_range.start_poses(hand_cell, (0.0, 0.0), 5, rng):
         obs = hand_cell.reset(tool_xyz=tool, bowl_xy=(0.0, 0.0))
         for a in ([1, 0, 0], [0, -1, 1], [-1, 1, -1]):
             obs = hand_cell.step(a)
@@ -35,23 +37,23 @@ def test_state_bounds_contain_the_states_met_over_the_area(hand_cell):
 
 
 def test_run_src_stops_safely_and_grasps_where_sigma_fires(hand_cell):
-    q = nfq.QFunction(nfq.directions_3d(), *src.state_bounds(hand_cell))
-    stay = src.ShortRangeController(q, ZonePredictor(radius=0.0))
+    q = nfq.QFunction(nfq.directions_3d(), *short_range.state_bounds(hand_cell))
+    stay = short_range.ShortRangeController(q, ZonePredictor(radius=0.0))
     q.load_weights({k: v * 0 for k, v in q.weights().items()})  # Q ≡ 0.5: ties → action 0
-    timeout = src.run_src(hand_cell, stay, (-0.07, 0.0, 0.10), (0.0, 0.0), max_steps=3)
+    timeout = short_range.run_src(hand_cell, stay, (-0.07, 0.0, 0.10), (0.0, 0.0), max_steps=3)
     assert timeout.outcome in ("timeout", "lost") and timeout.steps <= 3
     assert timeout.hand.shape[1] == 2 and timeout.tool.shape[1] == 3
     # σ fires at the start: the controller closes the fingers at once, and physics decides
     obs = hand_cell.reset(tool_xyz=(-0.075, 0.0, 0.10), bowl_xy=(0.0, 0.0))
-    grasp_now = src.ShortRangeController(q, ZonePredictor(obs.hand, 0.05))
-    run = src.run_src(hand_cell, grasp_now, (-0.075, 0.0, 0.10), (0.0, 0.0))
+    grasp_now = short_range.ShortRangeController(q, ZonePredictor(obs.hand, 0.05))
+    run = short_range.run_src(hand_cell, grasp_now, (-0.075, 0.0, 0.10), (0.0, 0.0))
     assert run.steps == 0 and run.outcome in ("grasped", "dropped")
     assert run.success == (run.outcome == "grasped")
 
 
 def test_controller_refuses_a_missing_bowl(hand_cell):
-    q = nfq.QFunction(nfq.directions_3d(), *src.state_bounds(hand_cell))
-    controller = src.ShortRangeController(q, ZonePredictor())
+    q = nfq.QFunction(nfq.directions_3d(), *short_range.state_bounds(hand_cell))
+    controller = short_range.ShortRangeController(q, ZonePredictor())
     obs = hand_cell.reset(tool_xyz=(0.0, 0.0, 0.10), bowl_xy=(0.0, 0.0))
     obs.hand = None
     assert controller.should_grasp(obs) is False
@@ -60,11 +62,11 @@ def test_controller_refuses_a_missing_bowl(hand_cell):
 
 
 def test_sigma_counts_only_at_the_heights_it_was_tested_at(hand_cell):
-    q = nfq.QFunction(nfq.directions_3d(), *src.state_bounds(hand_cell))
+    q = nfq.QFunction(nfq.directions_3d(), *short_range.state_bounds(hand_cell))
     obs = hand_cell.reset(tool_xyz=(-0.075, 0.0, 0.10), bowl_xy=(0.0, 0.0))
     sigma = ZonePredictor(obs.hand, 0.05)
-    assert src.ShortRangeController(q, sigma).should_grasp(obs) is True
-    assert src.ShortRangeController(q, sigma, (0.08, 0.12)).should_grasp(obs) is True
-    assert src.ShortRangeController(q, sigma, (0.12, 0.16)).should_grasp(obs) is False
+    assert short_range.ShortRangeController(q, sigma).should_grasp(obs) is True
+    assert short_range.ShortRangeController(q, sigma, (0.08, 0.12)).should_grasp(obs) is True
+    assert short_range.ShortRangeController(q, sigma, (0.12, 0.16)).should_grasp(obs) is False
     with pytest.raises(ValueError, match="heights"):
-        src.ShortRangeController(q, sigma, (0.16, 0.12))
+        short_range.ShortRangeController(q, sigma, (0.16, 0.12))

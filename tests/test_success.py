@@ -1,4 +1,4 @@
-"""The grasp-success predictor and its cost (course_lib.success, LR §VI-A,B)."""
+"""The grasp-success predictor and its cost (course_lib.lr.success, LR §VI-A,B)."""
 
 import dataclasses
 
@@ -8,7 +8,7 @@ import torch
 from hypothesis import given
 from hypothesis import strategies as st
 
-from course_lib import success
+from course_lib.lr import success
 
 torch.set_num_threads(1)
 

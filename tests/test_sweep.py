@@ -1,5 +1,5 @@
-"""Sweeps over seeds (course_lib.sweep): seed lists, the aggregate against hand-made per-seed
-results, a failed seed reported, and a reduced protocol on a local Ray with two seeds."""
+"""Sweeps over seeds (course_lib.reproduce.sweep): seed lists, the aggregate against hand-made
+per-seed results, a failed seed reported, and a reduced protocol on a local Ray with two seeds."""
 
 import json
 from math import comb
@@ -7,9 +7,9 @@ from math import comb
 import numpy as np
 import pytest
 
-from course_lib import sweep
-from course_lib import wh_experiment as E
+from course_lib.reproduce import sweep
 from course_lib.reproduce.headlines import HEADLINES, Headline
+from course_lib.wh import experiment as E
 
 
 def test_seed_lists_and_ranges():
@@ -122,7 +122,8 @@ def test_reduced_wh_on_a_local_ray_with_two_seeds(tmp_path):
 
 def test_lr_runs_each_seed_end_to_end_on_a_reduced_protocol(tmp_path):
     """lr-combined at seed k hands over to the SRC that lr-src trained at seed k."""
-    from course_lib import lrc, nets, nfq, success
+    from course_lib.core import nets, nfq
+    from course_lib.lr import long_range, success
     from course_lib.reproduce import lr_combined, lr_src
 
     src_protocol = lr_src.SRCProtocol(
@@ -140,7 +141,7 @@ def test_lr_runs_each_seed_end_to_end_on_a_reduced_protocol(tmp_path):
         "lr-src": {"protocol": src_protocol},
         "lr-combined": {
             "protocol": lr_combined.REDUCED,
-            "lrc_config": lrc.LRCConfig(n_pairs=20, epochs=5, rows=2),
+            "lrc_config": long_range.LRCConfig(n_pairs=20, epochs=5, rows=2),
         },
     }
     r = sweep.run_seed("lr", 5, tmp_path, options=options)

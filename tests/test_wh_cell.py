@@ -8,9 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from course_lib import blobs
-from course_lib.cells import wh
-from course_lib.servo import SensorFault
+from course_lib.core.servo import SensorFault
+from course_lib.vision import blobs
+from course_lib.wh import cell as wh
 
 
 @pytest.fixture(scope="module")

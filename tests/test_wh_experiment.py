@@ -10,10 +10,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from course_lib import nets, servo
-from course_lib import wh_experiment as E
-from course_lib.cells import wh
+from course_lib.core import nets, servo
 from course_lib.reproduce import wh as R
+from course_lib.wh import cell as wh
+from course_lib.wh import experiment as E
 
 CAP_ROT, CAP_TRANS = math.radians(0.5), 0.8e-3
 

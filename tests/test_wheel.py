@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import setuptools
 
-from course_lib import paths
+from course_lib.core import paths
 
 ROOT = paths.checkout_root(Path(__file__).parent)
 
@@ -29,10 +29,11 @@ import gymnasium as gym
 import numpy as np
 
 import course_lib
-from course_lib import paths, reproduce, servo
-from course_lib.cells.jaco import JacoCell, JacoConfig
-from course_lib.cells.wh import WHCell, WHCellConfig
-from course_lib.checks import ch03
+from course_lib.core import paths, servo
+from course_lib import reproduce
+from course_lib.lr.cell import JacoCell, JacoConfig
+from course_lib.wh.cell import WHCell, WHCellConfig
+from course_lib.course.checks import ch03
 from course_lib.reproduce import jaco_cell
 
 here = Path.cwd()

@@ -11,8 +11,8 @@ import json
 import sys
 import time
 
-from course_lib import paths
-from course_lib.report import Report
+from course_lib.core import paths
+from course_lib.reproduce.report import Report
 
 # section name -> (module, title). Order is the report's order.
 SECTIONS: dict[str, tuple[str, str]] = {

@@ -15,9 +15,9 @@ import numpy as np
 from scipy import ndimage
 from tqdm import tqdm
 
-from course_lib import paths
-from course_lib.cells.jaco import GraspMap, JacoCell, grasp_map, grasp_tests
-from course_lib.report import Report
+from course_lib.core import paths
+from course_lib.lr.cell import GraspMap, JacoCell, grasp_map, grasp_tests
+from course_lib.reproduce.report import Report
 
 MAP_FILE = paths.DATA / "jaco_success_map.npz"
 STEP = 0.005  # m between grid points

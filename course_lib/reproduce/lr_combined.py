@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from course_lib import combined, lrc, paths
+from course_lib.core import paths
+from course_lib.lr import combined, long_range
 
 LRC_WEIGHTS = paths.DATA / "lrc_weights.npz"
 LRC_PAIRS = paths.DATA / "lrc_pairs.npz"
@@ -123,9 +124,11 @@ def bowl_grid(cell: Any, protocol: Protocol) -> np.ndarray:
     return np.array([(x, y) for y in ys for x in xs])
 
 
-def heldout_pairs(cell: Any, config: lrc.LRCConfig, n: int, rng: np.random.Generator) -> lrc.Pairs:
+def heldout_pairs(
+    cell: Any, config: long_range.LRCConfig, n: int, rng: np.random.Generator
+) -> long_range.Pairs:
     """Pairs at random tool positions over the swept range (not on the sweep path), the bowl
-    carried below the tool as in :func:`course_lib.lrc.collect_pairs`."""
+    carried below the tool as in :func:`course_lib.lr.long_range.collect_pairs`."""
     half = np.asarray(config.area, dtype=float) / 2
     table, tool, missed = [], [], 0
     for _ in range(n):
@@ -136,7 +139,7 @@ def heldout_pairs(cell: Any, config: lrc.LRCConfig, n: int, rng: np.random.Gener
             continue
         table.append(obs.table)
         tool.append(obs.tool[:2])
-    return lrc.Pairs(np.array(table).reshape(-1, 2), np.array(tool).reshape(-1, 2), missed)
+    return long_range.Pairs(np.array(table).reshape(-1, 2), np.array(tool).reshape(-1, 2), missed)
 
 
 # ---------------------------------------------------------------- the SRC and the predictor
@@ -201,18 +204,18 @@ def learned_short_range(root: Path | None = None) -> ShortRange | None:
     ``root`` (written by this run's ``reproduce lr-src``) if both are there, else the committed
     ones in ``course_lib/data``."""
     try:
-        from course_lib import src
+        from course_lib.lr import short_range
     except ImportError:
         return None
-    policy, predictor = src.POLICY_PATH, src.PREDICTOR_PATH
+    policy, predictor = short_range.POLICY_PATH, short_range.PREDICTOR_PATH
     if root is not None and (root / policy.name).exists() and (root / predictor.name).exists():
         policy, predictor = root / policy.name, root / predictor.name
     if not (policy.exists() and predictor.exists()):
         return None
-    controller = src.load_src(policy, predictor)
+    controller = short_range.load_src(policy, predictor)
     files = {p.name: _sha256(p) for p in (policy, predictor)}
     kind = f"learned (NFQ policy and predictor: {policy.name}, {predictor.name})"
-    if policy != src.POLICY_PATH:
+    if policy != short_range.POLICY_PATH:
         kind += f" from {policy.parent}"
     return ShortRange(controller, kind, files)
 
@@ -245,26 +248,26 @@ def descent_time(cell: Any) -> float:
 def train_and_evaluate_lrc(
     cell: Any,
     protocol: Protocol = Protocol(),
-    config: lrc.LRCConfig | None = None,
+    config: long_range.LRCConfig | None = None,
     seed: int = 0,
-) -> tuple[lrc.LongRangeController, lrc.Pairs, dict]:
+) -> tuple[long_range.LongRangeController, long_range.Pairs, dict]:
     """LR §VII: collect the pairs on the sweep, train, test on held-out pairs and on the grid."""
-    config = replace(config or lrc.LRCConfig(), seed=seed)
+    config = replace(config or long_range.LRCConfig(), seed=seed)
     t0 = time.perf_counter()
-    pairs = lrc.collect_pairs(cell, config, progress=lambda x: _progress(x, "LRC pairs"))
+    pairs = long_range.collect_pairs(cell, config, progress=lambda x: _progress(x, "LRC pairs"))
     t_collect = time.perf_counter() - t0
     t0 = time.perf_counter()
-    model = lrc.train_lrc(pairs, config)
+    model = long_range.train_lrc(pairs, config)
     t_train = time.perf_counter() - t0
     held = heldout_pairs(cell, config, protocol.heldout_pairs, _rng(seed, 1))
-    err = lrc.prediction_error(model, held)
-    A, b = lrc.affine_fit(pairs.table, pairs.tool)
+    err = long_range.prediction_error(model, held)
+    A, b = long_range.affine_fit(pairs.table, pairs.tool)
     err_affine = np.linalg.norm(held.table @ A.T + b - held.tool, axis=1)
-    direction, ratio = lrc.worst_direction(lrc.image_jacobian(pairs))
+    direction, ratio = long_range.worst_direction(long_range.image_jacobian(pairs))
 
     grid = bowl_grid(cell, protocol)
     starts = random_starts(cell, len(grid), _rng(seed, 2), protocol.start_z_min)
-    moves = lrc.evaluate_lrc(
+    moves = long_range.evaluate_lrc(
         cell, model, grid, starts, progress=lambda x: _progress(x, "LRC moves")
     )
     dist = np.array([m.hand_distance for m in moves])
@@ -322,7 +325,7 @@ def _attempt_summary(attempts: list[combined.Attempt]) -> dict:
 
 def grasp_attempts(
     cell: Any,
-    model: lrc.LongRangeController,
+    model: long_range.LongRangeController,
     short: ShortRange,
     starts: np.ndarray,
     bowls: np.ndarray | list[combined.Turntable],
@@ -368,7 +371,11 @@ def oracle_attempts(
 
 
 def combined_experiments(
-    cell: Any, model: lrc.LongRangeController, short: ShortRange, protocol: Protocol, seed: int
+    cell: Any,
+    model: long_range.LongRangeController,
+    short: ShortRange,
+    protocol: Protocol,
+    seed: int,
 ) -> dict:
     """LR §VIII: random attempts vs the oracle, pursuit per radius, camera errors, image noise."""
     rng = _rng(seed, 3)
@@ -624,10 +631,10 @@ def run(
     seed: int,
     report,
     protocol: Protocol | None = None,
-    lrc_config: lrc.LRCConfig | None = None,
+    lrc_config: long_range.LRCConfig | None = None,
 ) -> dict:
     """The section at full size (``protocol``, ``lrc_config``: reduced in tests)."""
-    from course_lib.cells.jaco import JacoCell
+    from course_lib.lr.cell import JacoCell
 
     t0 = time.perf_counter()
     protocol = protocol or Protocol()

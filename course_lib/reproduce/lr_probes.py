@@ -5,7 +5,7 @@ Two of LR's results come out right in this cell without testing anything:
 - **Fig. 6** (LR §VII). The LRC errs by millimetres while the hand camera's activation area
   reaches 13–16 cm from the tool, so after every LRC move the bowl sits at the floor the camera's
   skew sets (0.22–0.28 of 0.9). The probe evaluates Fig. 6 with an LRC made worse in two ways:
-  a fixed **bias** added to its targets (``lrc.OffsetLRC``, 8 directions, up to 20 cm) and a
+  a fixed **bias** added to its targets (``long_range.OffsetLRC``, 8 directions, up to 20 cm) and a
   **reduced training set** (random subsets of the 758 sweep pairs, down to 5), and reports where
   the 0.9 bound is reached.
 - **The hand-over** (LR §VIII; our ``CombinedConfig.settle_first``). "Settle first" and "take
@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from course_lib import combined, lrc, paths, seeding, validate
+from course_lib.core import paths, seeding, validate
+from course_lib.lr import combined, long_range
 from course_lib.reproduce import lr_combined as lrx
 
 RESULTS = paths.DATA / "lr_probes.json"
@@ -120,7 +121,7 @@ def activation_radius(
     The bowl stays at ``bowl_xy``; the tool steps outwards at ``height`` in ``step`` increments;
     the first offset outside the activation area is returned per direction (from +x,
     anticlockwise), or None where the travel box or ``reach`` ends first. This is the size of
-    LRC error Fig. 6 tolerates (cf. ``lrc.activation_extent``, which moves the bowl instead).
+    LRC error Fig. 6 tolerates (cf. ``long_range.activation_extent``, which moves the bowl instead).
     """
     lo, hi = cell.config.travel_low, cell.config.travel_high
     out: list[float | None] = []
@@ -131,7 +132,7 @@ def activation_radius(
             if np.any(xy < lo[:2]) or np.any(xy > hi[:2]):
                 break
             obs = cell.reset(tool_xyz=(*xy, height), bowl_xy=bowl_xy)
-            if lrc.hand_distance(obs.hand) > limit:
+            if long_range.hand_distance(obs.hand) > limit:
                 found = float(r)
                 break
         out.append(found)
@@ -140,7 +141,7 @@ def activation_radius(
 
 def _fig6(cell: Any, model: Any, grid: np.ndarray, starts: np.ndarray) -> dict:
     """LR Fig. 6's measurement for one (possibly perturbed) LRC over ``grid``."""
-    moves = lrc.evaluate_lrc(cell, model, grid, starts)
+    moves = long_range.evaluate_lrc(cell, model, grid, starts)
     d = np.array([m.hand_distance for m in moves])
     tool = np.array([m.trace[-1][:2] for m in moves])
     return {
@@ -167,21 +168,21 @@ def _range(hand: list[float | None]) -> dict:
 class _LRCs:
     """The LRCs of one run, trained once each: (pairs, draw) → controller, held-out error."""
 
-    def __init__(self, pairs: lrc.Pairs, held: lrc.Pairs, streams: seeding.Streams):
+    def __init__(self, pairs: long_range.Pairs, held: long_range.Pairs, streams: seeding.Streams):
         self.pairs, self.held, self.streams = pairs, held, streams
-        self.cache: dict[tuple[int, int], tuple[lrc.LongRangeController, np.ndarray]] = {}
+        self.cache: dict[tuple[int, int], tuple[long_range.LongRangeController, np.ndarray]] = {}
 
-    def get(self, n: int, draw: int) -> tuple[lrc.LongRangeController, np.ndarray]:
+    def get(self, n: int, draw: int) -> tuple[long_range.LongRangeController, np.ndarray]:
         if (n, draw) not in self.cache:
             if n >= len(self.pairs):
                 idx = np.arange(len(self.pairs))
             else:
                 rng = self.streams.rng("subsets", n, draw)
                 idx = np.sort(rng.choice(len(self.pairs), n, replace=False))
-            config = lrc.LRCConfig(seed=self.streams.int_seed("lrc weights", n, draw))
-            sub = lrc.Pairs(self.pairs.table[idx], self.pairs.tool[idx])
-            model = lrc.train_lrc(sub, config)
-            self.cache[n, draw] = (model, lrc.prediction_error(model, self.held))
+            config = long_range.LRCConfig(seed=self.streams.int_seed("lrc weights", n, draw))
+            sub = long_range.Pairs(self.pairs.table[idx], self.pairs.tool[idx])
+            model = long_range.train_lrc(sub, config)
+            self.cache[n, draw] = (model, long_range.prediction_error(model, self.held))
         return self.cache[n, draw]
 
 
@@ -199,7 +200,7 @@ def fig6_probes(cell: Any, lrcs: _LRCs, protocol: ProbeProtocol, streams: seedin
     for b in _progress(p.biases, "Fig. 6, LRC bias"):
         runs = []
         for u in units[:1] if b == 0 else units:
-            probe = lrc.OffsetLRC(model, b * u, lo, hi)
+            probe = long_range.OffsetLRC(model, b * u, lo, hi)
             run = _fig6(cell, probe, grid, starts)
             run["direction"] = u.round(6).tolist()
             runs.append(run)
@@ -326,7 +327,7 @@ def handover_probe(
                     controller: Any = model
                     see = None
                     if condition == "lrc bias":
-                        controller = lrc.OffsetLRC(model, p.handover_bias * units[i], lo, hi)
+                        controller = long_range.OffsetLRC(model, p.handover_bias * units[i], lo, hi)
                     if condition == "table noise":
                         noise = combined.ImageNoise(p.table_noise, cameras=("table",))
                         see = noise.observer(streams.rng("table noise", r, i))
@@ -465,15 +466,15 @@ def run(seed: int, report, protocol: ProbeProtocol | None = None) -> dict:
     """Both probes (``protocol``: reduced in tests); writes :data:`RESULTS`' name."""
     import torch
 
-    from course_lib.cells.jaco import JacoCell
+    from course_lib.lr.cell import JacoCell
 
     t0 = time.perf_counter()
     p = protocol or ProbeProtocol()
     torch.set_num_threads(1)
     streams = seeding.Streams(seed, STREAMS)
-    config = lrc.LRCConfig()
+    config = long_range.LRCConfig()
     with JacoCell() as cell:
-        pairs = lrc.collect_pairs(cell, config)
+        pairs = long_range.collect_pairs(cell, config)
         held = lrx.heldout_pairs(cell, config, 150, streams.rng("heldout pairs"))
         lrcs = _LRCs(pairs, held, streams)
         radius = activation_radius(cell, reach=p.activation_reach)

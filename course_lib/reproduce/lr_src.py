@@ -38,15 +38,16 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from course_lib import nfq, parallel, paths, seeding, src, success
-from course_lib.cells.jaco import JacoCell
-from course_lib.cells.jaco_env import check_heights
-from course_lib.report import Report
+from course_lib.core import nfq, parallel, paths, seeding
+from course_lib.lr import short_range, success
+from course_lib.lr.cell import JacoCell
+from course_lib.lr.env import check_heights
+from course_lib.reproduce.report import Report
 
 COMMAND = "python -m course_lib reproduce lr-src"
 TESTS_FILE = paths.DATA / "lr_grasp_tests.npz"
 RESULTS_FILE = paths.DATA / "lr_src_results.json"
-# The section's random streams (course_lib.seeding); each draw has its own.
+# The section's random streams (course_lib.core.seeding); each draw has its own.
 STREAMS = {
     "grasp tests": 1,  # the predictor's training and held-out tests
     "selection": 3,  # starts of LR's policy selection
@@ -145,23 +146,25 @@ def train_predictor(cell: JacoCell, seed: int, protocol: SRCProtocol) -> dict:
 def select_policy(cell, result: nfq.TrainingResult, predictor, seed: int, p: SRCProtocol):
     """Step 3 (LR §VI-C,D): the selection table, LR's chosen policy and its index."""
     rng = seeding.Streams(seed, STREAMS).rng("selection")
-    central = [(t, (0.0, 0.0)) for t in src.start_poses(cell, (0.0, 0.0), p.selection_starts, rng)]
+    central = [
+        (t, (0.0, 0.0)) for t in short_range.start_poses(cell, (0.0, 0.0), p.selection_starts, rng)
+    ]
     displaced = [
         (t, (x, 0.0))
         for x in p.displaced
-        for t in src.start_poses(cell, (x, 0.0), p.displaced_starts, rng)
+        for t in short_range.start_poses(cell, (x, 0.0), p.displaced_starts, rng)
     ]
     policies = [_q_function(result, w) for w in result.policies[-p.selected_from :]]
     table = []
     for i, q in enumerate(_tqdm(policies, desc="policy selection")):
-        controller = src.ShortRangeController(q, predictor, _gate(p))
-        ev = src.evaluate(cell, controller, central, abort_on_failure=True)
+        controller = short_range.ShortRangeController(q, predictor, _gate(p))
+        ev = short_range.evaluate(cell, controller, central, abort_on_failure=True)
         table.append({"policy": i, "central_successes": ev.successes, "tested": len(ev.runs)})
     full = [row for row in table if row["central_successes"] == p.selection_starts]
     candidates = full or sorted(table, key=lambda r: (-r["central_successes"], -r["policy"]))[:3]
     for row in _tqdm(candidates, desc="displaced bowl"):
-        controller = src.ShortRangeController(policies[row["policy"]], predictor, _gate(p))
-        ev = src.evaluate(cell, controller, displaced)
+        controller = short_range.ShortRangeController(policies[row["policy"]], predictor, _gate(p))
+        ev = short_range.evaluate(cell, controller, displaced)
         row["displaced_successes"], row["displaced_tested"] = ev.successes, len(ev.runs)
         row["displaced_mean_steps"] = ev.mean_steps
     best = max(
@@ -200,18 +203,22 @@ def failure_map(cell, controller, p: SRCProtocol) -> dict:
             and run.hand.size
             and np.all(np.isfinite(run.hand[0]))
         ):
-            active[i, j] = np.abs(run.hand[0]).max() <= src.ACTIVATION
+            active[i, j] = np.abs(run.hand[0]).max() <= short_range.ACTIVATION
     return {"dx": p.map_dx, "dy": p.map_dy, "failures": failures, "active": active}
 
 
-def evaluate(cell, controller, starts, desc: str, workers: int | None = None) -> src.Evaluation:
-    """:func:`course_lib.src.evaluate` (without abort) on ``workers`` processes, each with a
-    cell of this config, a copy of the controller and this process's torch thread count: the
-    runs start from a reset each, so they are the serial ones, in order."""
+def evaluate(
+    cell, controller, starts, desc: str, workers: int | None = None
+) -> short_range.Evaluation:
+    """:func:`course_lib.lr.short_range.evaluate` (without abort) on ``workers`` processes, each
+    with a cell of this config, a copy of the controller and this process's torch thread count:
+    the runs start from a reset each, so they are the serial ones, in order."""
     starts = [(np.asarray(t, float), np.asarray(b, float)) for t, b in starts]
     workers = parallel.default_workers() if workers is None else workers
     if workers == 1:
-        return src.evaluate(cell, controller, starts, progress=lambda r: _tqdm(r, desc=desc))
+        return short_range.evaluate(
+            cell, controller, starts, progress=lambda r: _tqdm(r, desc=desc)
+        )
     runs = parallel.map_ordered(
         _worker_run,
         starts,
@@ -220,7 +227,7 @@ def evaluate(cell, controller, starts, desc: str, workers: int | None = None) ->
         initargs=(cell.config, cell.render_table, controller, torch.get_num_threads()),
         progress=lambda r, **kw: _tqdm(r, desc=desc, **kw),
     )
-    return src.Evaluation(runs, [b for _, b in starts], [t for t, _ in starts])
+    return short_range.Evaluation(runs, [b for _, b in starts], [t for t, _ in starts])
 
 
 _WORKER: dict = {}  # an evaluation worker's cell and controller
@@ -231,8 +238,8 @@ def _open_worker(config, render_table: bool, controller, threads: int) -> None:
     _WORKER.update(cell=JacoCell(config, render_table), controller=controller)
 
 
-def _worker_run(start) -> src.SRCRun:
-    return src.run_src(_WORKER["cell"], _WORKER["controller"], *start)
+def _worker_run(start) -> short_range.SRCRun:
+    return short_range.run_src(_WORKER["cell"], _WORKER["controller"], *start)
 
 
 def _figures(report: Report, pred: dict, result, fmap: dict, traj, n_bowls: int) -> None:
@@ -295,7 +302,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     predictor = pred["predictor"]
     cfg = pred["predictor"].config
     predictor.save(
-        report.artifact(src.PREDICTOR_PATH.name),
+        report.artifact(short_range.PREDICTOR_PATH.name),
         {
             **meta,
             "heldout_accuracy": pred["accuracy"],
@@ -308,7 +315,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
 
     streams = seeding.Streams(seed, STREAMS)
     config = dataclasses.replace(p.nfq, seed=streams.int_seed("q weights"))
-    result, env = src.train_src(
+    result, env = short_range.train_src(
         predictor, config, seed=streams.int_seed("episodes"), progress=_tqdm, heights=_gate(p)
     )
     t_nfq = time.perf_counter()
@@ -316,17 +323,17 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     sel = select_policy(cell, result, predictor, seed, p)
     single = sel["policy"]
     q = nfq.MeanQ([_q_function(result, w) for w in result.policies]) if p.act_on_mean else single
-    controller = src.ShortRangeController(q, predictor, _gate(p))
+    controller = short_range.ShortRangeController(q, predictor, _gate(p))
     rng = streams.rng("final starts")
     finals = [
         (t, (x, 0.0))
         for x in p.final_bowls
-        for t in src.start_poses(cell, (x, 0.0), p.final_starts, rng)
+        for t in short_range.start_poses(cell, (x, 0.0), p.final_starts, rng)
     ]
     final = evaluate(cell, controller, finals, "final")
     single_final = final  # LR's choice, one policy, on the same starts
     if p.act_on_mean:
-        lr_choice = src.ShortRangeController(single, predictor, _gate(p))
+        lr_choice = short_range.ShortRangeController(single, predictor, _gate(p))
         single_final = evaluate(cell, lr_choice, finals, "LR")
     fmap = failure_map(cell, controller, p)
     t_eval = time.perf_counter()
@@ -351,7 +358,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         "src_eval_starts": len(final.runs),
         "src_eval_object_positions": len(p.final_bowls),
         "src_mean_steps": None if np.isnan(final.mean_steps) else round(final.mean_steps, 2),
-        "src_outcomes": {o: sum(r.outcome == o for r in final.runs) for o in src.OUTCOMES},
+        "src_outcomes": {o: sum(r.outcome == o for r in final.runs) for o in short_range.OUTCOMES},
         "fig5_failures_in_activation_area": int(fmap["failures"][fmap["active"]].sum()),
         "fig5_starts_in_activation_area": int(fmap["active"].sum() * len(p.map_bowls)),
         "interaction_time_s": round(interaction, 1),
@@ -363,7 +370,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     meta_policy = {**meta, "policy": figures["src_policy"], "lr_selection_index": sel["best"]}
     meta_policy["nfq_config"] = nfq.config_dict(config)
     meta_policy["src_success_rate"] = figures["src_success_rate"]
-    nfq.save_policy(report.artifact(src.POLICY_PATH.name), q, meta_policy)
+    nfq.save_policy(report.artifact(short_range.POLICY_PATH.name), q, meta_policy)
     traj = [r for r in final.runs if r.success][:8]
     report.artifact(RESULTS_FILE.name).write_text(
         json.dumps(

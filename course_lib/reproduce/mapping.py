@@ -17,11 +17,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from course_lib import mapping1d as m1
-from course_lib import seeding, servo
-from course_lib.report import Report
+from course_lib.core import seeding, servo
+from course_lib.reproduce.report import Report
+from course_lib.wh import toy_worlds as m1
 
-# The section's random streams (course_lib.seeding): samples and initial weights of each net.
+# The section's random streams (course_lib.core.seeding): samples and initial weights of each net.
 STREAMS = {"samples 1-D": 1, "weights 1-D": 2, "distorted": 3, "2-D": 4, "oversized": 5}
 
 

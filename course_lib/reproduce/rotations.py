@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import sys
 
-from course_lib import rotation_continuity as rc
-from course_lib import rotation_figures as figs
-from course_lib import rotation_learning as rl
-from course_lib import seeding
-from course_lib.report import Report
-from course_lib.rotation_table import table_one
+from course_lib.core import seeding
+from course_lib.reproduce.report import Report
+from course_lib.wh import rotation_continuity as rc
+from course_lib.wh import rotation_figures as figs
+from course_lib.wh import rotation_learning as rl
+from course_lib.wh.rotation_table import table_one
 
 RANGES_DEG = (30.0, 45.0, 60.0, 90.0, 120.0, 150.0, 180.0)
-# the section's random streams (course_lib.seeding)
+# the section's random streams (course_lib.core.seeding)
 STREAMS = {"probe": 1, "learning": 2}  # probe rotations; training data and weights
 
 

@@ -1,6 +1,6 @@
 """Chapter 04: multisensory visual servoing in the WH cell (WH §III, Table II, Fig. 5).
 
-Runs :func:`course_lib.wh_experiment.run_experiment` at full size, writes the report section and
+Runs :func:`course_lib.wh.experiment.run_experiment` at full size, writes the report section and
 the small committed artifacts the notebook loads: ``data/wh_network.npz`` (the trained network),
 ``data/wh_profiles.npz`` (error profiles and Table II arrays) and ``data/wh_results.json``
 (every figure, with seed, command and library versions).
@@ -18,9 +18,9 @@ import mujoco
 import numpy as np
 import torch
 
-from course_lib import artifacts, paths
-from course_lib import wh_experiment as E
-from course_lib.report import Report
+from course_lib.core import artifacts, paths
+from course_lib.reproduce.report import Report
+from course_lib.wh import experiment as E
 
 NETWORK = paths.DATA / "wh_network.npz"
 PROFILES = paths.DATA / "wh_profiles.npz"

@@ -1,0 +1,1 @@
+"""Shared machinery of both papers: networks, rotations, recursive motion, NFQ, seeds, files."""

@@ -1,0 +1,76 @@
+"""Reading saved ``.npz`` artifacts (weights, grasp tests, maps): one loader for all of them.
+
+:func:`open_npz` always passes ``allow_pickle=False``, checks that the keys an artifact needs are
+there, and turns any error raised while reading it (a truncated zip, bad JSON, a weight of the
+wrong shape, torch's ``state_dict`` mismatch) into an :class:`ArtifactError` that names the file
+and the artifact expected. :func:`array` and :func:`metadata` read one entry with its checks:
+NaN weights are refused here rather than found later as a policy that picks action 0
+everywhere.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from course_lib.core import validate
+
+
+class ArtifactError(ValueError):
+    """A file that is not the artifact it was loaded as (names the file and the artifact)."""
+
+
+@contextmanager
+def open_npz(path: str | Path, artifact: str, keys: Sequence[str] = ()) -> Iterator[Any]:
+    """The open ``.npz`` at ``path`` (no pickles), holding every key in ``keys``.
+
+    Errors raised inside the ``with`` block while reading become :class:`ArtifactError`s naming
+    ``path`` and ``artifact`` (e.g. "success predictor")."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist (expected a {artifact})")
+    try:
+        f = np.load(path, allow_pickle=False)
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
+        raise ArtifactError(
+            f"{path} is not a readable .npz file (expected a {artifact}): {exc}"
+        ) from exc
+    with f:
+        if not isinstance(f, np.lib.npyio.NpzFile):
+            raise ArtifactError(f"{path} holds a single array, not the .npz of a {artifact}")
+        missing = [k for k in keys if k not in f.files]
+        if missing:
+            raise ArtifactError(
+                f"{path} is not a {artifact}: it lacks {missing} (it holds {sorted(f.files)})"
+            )
+        try:
+            yield f
+        except (KeyError, ValueError, RuntimeError, TypeError, zipfile.BadZipFile, EOFError) as exc:
+            raise ArtifactError(f"{path} is not a valid {artifact}: {exc}") from exc
+
+
+def array(f: Any, key: str, shape: tuple[Any, ...] | None = None) -> np.ndarray:
+    """Entry ``key`` as a finite float64 array of ``shape`` (see :func:`validate.array`)."""
+    if key not in f.files:
+        raise ArtifactError(f"entry {key!r} is missing")
+    return validate.array(f[key], f"entry {key!r}", shape)
+
+
+def metadata(f: Any, required: Sequence[str] = ()) -> dict:
+    """The JSON dict stored under ``metadata``, holding every key in ``required``."""
+    try:
+        meta = json.loads(str(f["metadata"]))
+    except json.JSONDecodeError as exc:
+        raise ArtifactError(f"its metadata is not valid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise ArtifactError(f"its metadata is {type(meta).__name__}, not a JSON object")
+    missing = [k for k in required if k not in meta]
+    if missing:
+        raise ArtifactError(f"its metadata lacks {missing} (it has {sorted(meta)})")
+    return meta

@@ -1,0 +1,1 @@
+"""Course tooling: graded checks, grading, releasing student notebooks, benchmarks."""

@@ -1,0 +1,132 @@
+"""``python -m course_lib bench``: the performance figures of the cells and the learners.
+
+Each entry is ``"module:function"``; the function takes no arguments and returns a dict of
+figures (milliseconds, seconds, ratios). All entries run in one process, one after another, so
+ratios between figures of the same run hold on a noisy machine.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import torch
+
+BENCHES: list[str] = [
+    "course_lib.wh.experiment:bench",
+    "course_lib.lr.cell:bench",
+    "course_lib.core.nfq:bench",
+    "course_lib.course.bench:nfq_fit_peak",
+]
+
+
+def timeit(
+    fn: Callable[[], object],
+    repeat: int,
+    warmup: int = 1,
+    clock: Callable[[], float] = time.perf_counter,
+) -> float:
+    """Median time of ``fn`` in milliseconds over ``repeat`` calls (wall time by default)."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeat):
+        t0 = clock()
+        fn()
+        times.append((clock() - t0) * 1e3)
+    times.sort()
+    return times[len(times) // 2]
+
+
+def run(only: str | None = None) -> dict[str, float]:
+    """Every benchmark whose entry contains ``only`` (all by default); ValueError if none does."""
+    chosen = [entry for entry in BENCHES if not only or only in entry]
+    if not chosen:
+        raise ValueError(f"--only {only!r} matches no benchmark; the entries are {list(BENCHES)}")
+    figures: dict[str, float] = {}
+    for entry in chosen:
+        module, func = entry.split(":")
+        print(f"bench {entry} ...", file=sys.stderr)
+        figures.update(getattr(importlib.import_module(module), func)())
+    return figures
+
+
+def mlp_epoch_flops(sizes: Sequence[int], patterns: int) -> int:
+    """Multiply-add FLOPs (2 per multiply-add) of one full-batch epoch of a dense MLP.
+
+    Forward ``W_l a_l`` and backward ``δ_l a_lᵀ`` cost 2·in·out per pattern and layer; the
+    back-propagated ``W_lᵀ δ_l`` is needed below the first layer only. Biases, activations and
+    the optimiser step are not counted.
+    """
+    pairs = [a * b for a, b in zip(sizes[:-1], sizes[1:], strict=False)]
+    return 2 * patterns * (2 * sum(pairs) + sum(pairs[1:]))
+
+
+def sgemm_gflops(
+    n: int = 2048, repeat: int = 5, clock: Callable[[], float] = time.perf_counter
+) -> float:
+    """torch's float32 ``n × n`` matrix product at the current thread count (GFLOP/s, median
+    of ``repeat``): the machine's practical arithmetic limit for the fit."""
+    a, b, c = torch.randn(n, n), torch.randn(n, n), torch.empty(n, n)
+    seconds = timeit(lambda: torch.mm(a, b, out=c), repeat, clock=clock) / 1e3
+    return 2 * n**3 / seconds / 1e9
+
+
+def nfq_fit_peak(patterns: int = 14_000, repeat: int = 3) -> dict[str, float]:
+    """One NFQ fit (``QFunction.fit``: the 9–20–20–1 net, 300 Rprop epochs on ``patterns``
+    patterns) against a large matrix product, at 1 and 2 torch threads; fits and products
+    alternate so that their ratio holds on a busy machine. At 1 thread both count the thread's
+    CPU time (``time.thread_time``), so other processes on a shared machine do not count; at
+    2 threads, wall time.
+
+    ``nfq_fit_fraction_of_peak`` = the fit's GFLOP/s over ``sgemm_gflops`` at the same threads.
+    ``nfq_fit_fused`` says whether the fit ran the fused kernel (it is single-threaded);
+    ``nfq_fit_ms_14k_torch`` times the same fit as torch operations, in the same run.
+    """
+    from course_lib.core import fused_rprop, nfq
+    from course_lib.core.nets import RpropConfig
+
+    rng = np.random.default_rng(0)
+    low, high = np.array([-1, -1, -1, 0.05, -0.1, -0.1]), np.array([1, 1, 1, 0.25, 0.1, 0.1])
+    q = nfq.QFunction(nfq.directions_3d(), low, high)
+    x = q.inputs(rng.uniform(low, high, (patterns, 6)), rng.integers(27, size=patterns))
+    y = torch.as_tensor(rng.uniform(0, 1, patterns), dtype=torch.float32)
+    initial = {k: v.clone() for k, v in q.model.state_dict().items()}
+    config = RpropConfig(epochs=300)
+
+    def fit() -> None:
+        q.model.load_state_dict(initial)
+        q.fit(x, y, config)
+
+    def fit_torch() -> None:
+        q.model.load_state_dict(initial)
+        q._fit_torch(x, y, config)
+
+    sizes = [x.shape[1], *q.hidden, 1]
+    flops = config.epochs * mlp_epoch_flops(sizes, patterns)
+    before = torch.get_num_threads()
+    figures: dict[str, float] = {}
+    try:
+        for threads, suffix in ((1, ""), (2, "_2t")):
+            torch.set_num_threads(threads)
+            clock = time.thread_time if threads == 1 else time.perf_counter
+            fit_ms, torch_ms, peak = [], [], []
+            for _ in range(repeat):
+                fit_ms.append(timeit(fit, 1, warmup=0 if fit_ms else 1, clock=clock))
+                peak.append(sgemm_gflops(clock=clock))
+                if threads == 1:
+                    torch_ms.append(timeit(fit_torch, 1, warmup=0, clock=clock))
+            ms, gemm = float(np.median(fit_ms)), float(np.median(peak))
+            if torch_ms:
+                figures["nfq_fit_ms_14k_torch"] = float(np.median(torch_ms))
+            figures[f"nfq_fit_ms_14k{suffix}"] = ms
+            figures[f"nfq_fit_gflops{suffix}"] = flops / (ms / 1e3) / 1e9
+            figures[f"sgemm_gflops{suffix}"] = gemm
+            figures[f"nfq_fit_fraction_of_peak{suffix}"] = flops / (ms / 1e3) / 1e9 / gemm
+    finally:
+        torch.set_num_threads(before)
+    figures["nfq_fit_fused"] = float(fused_rprop.library() is not None)
+    return figures

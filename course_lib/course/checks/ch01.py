@@ -1,0 +1,206 @@
+"""Chapter 01 checks: rotation parameterisations as network outputs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from course_lib.core import rotations as rot
+from course_lib.course import grading
+from course_lib.course.grading import Case
+from course_lib.wh import rotation_continuity as rc
+
+CHAPTER = "01"
+
+
+# ---------------------------------------------------------------- 1. matrix_to_rpy
+
+
+def _wrong_order(R):  # reads R as Rx(roll) Ry(pitch) Rz(yaw), the moving-axes X-Y-Z
+    R = np.asarray(R)
+    return np.array(
+        [
+            np.arctan2(-R[1, 2], R[2, 2]),
+            np.arcsin(np.clip(R[0, 2], -1, 1)),
+            np.arctan2(-R[0, 1], R[0, 0]),
+        ]
+    )
+
+
+def _no_gimbal_lock(R):  # the general formulas everywhere, garbage at pitch ±90°
+    R = np.asarray(R)
+    return np.array(
+        [
+            np.arctan2(R[2, 1], R[2, 2]),
+            np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0])),
+            np.arctan2(R[1, 0], R[0, 0]),
+        ]
+    )
+
+
+def _rpy_cases() -> list[Case]:
+    rng = np.random.default_rng(101)
+    cases = [Case((np.eye(3),), np.zeros(3), "identity")]
+    for rpy in [(0.3, -0.2, 0.1), (-2.5, 1.2, 3.0)] + list(rng.uniform(-1.5, 1.5, (3, 3))):
+        R = rot.rpy_to_matrix(rpy)
+        cases.append(Case((R,), rot.matrix_to_rpy(R), f"rpy = {np.round(rpy, 3).tolist()}"))
+    for pitch, name in [(np.pi / 2, "+90°"), (-np.pi / 2, "−90°")]:
+        R = rot.rpy_to_matrix([0.4, pitch, -0.3])
+        cases.append(Case((R,), rot.matrix_to_rpy(R), f"pitch {name}: put yaw = 0"))
+    return cases
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: rot.matrix_to_rpy,
+    wrong=[
+        lambda: _wrong_order,
+        lambda: lambda R: rot.matrix_to_rpy(R)[::-1],  # (yaw, pitch, roll)
+        lambda: lambda R: np.rad2deg(rot.matrix_to_rpy(R)),  # degrees
+        lambda: rot.matrix_to_zyz,
+        lambda: _no_gimbal_lock,
+    ],
+)
+def check_matrix_to_rpy(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(R)`` → (roll, pitch, yaw) in radians with R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    return grading.check_function(
+        "matrix_to_rpy", answer, _rpy_cases(), grading.close(atol=1e-8), quiet=quiet
+    )
+
+
+# ---------------------------------------------------------------- 2. the discontinuity probe
+
+
+def _pairs(neighbourhood: str, seed: int):
+    rng = np.random.default_rng(seed)
+    C = rc.centres(neighbourhood, rng)
+    return rc.pairs_around(C, np.deg2rad(5), np.deg2rad(1), 200, 0.25, rng)
+
+
+def _probe_cases() -> list[Case]:
+    cases = []
+    for name, nb, seed in [
+        ("quaternion", "identity", 1),
+        ("zyz", "identity", 2),
+        ("rpy", "pitch ±90°", 3),
+        ("matrix", "180°", 4),
+        ("rotvec", "180°", 5),
+    ]:
+        encode = rc.get(name).encode
+        R1, R2 = _pairs(nb, seed)
+        expected = rc.discontinuity_ratio(encode, R1, R2)
+        cases.append(Case((encode, R1, R2), expected, f"{name} near {nb}"))
+    return cases
+
+
+def _mean_ratio(encode, R1, R2):
+    jump = np.linalg.norm(encode(R1) - encode(R2), axis=-1)
+    return float(np.mean(jump / rot.geodesic_angle(R1, R2)))
+
+
+def _frobenius_ratio(encode, R1, R2):
+    jump = np.linalg.norm(encode(R1) - encode(R2), axis=-1)
+    return float(np.max(jump / np.linalg.norm(R1 - R2, axis=(-2, -1))))
+
+
+def _largest_jump(encode, R1, R2):
+    return float(np.max(np.linalg.norm(encode(R1) - encode(R2), axis=-1)))
+
+
+def _l1_ratio(encode, R1, R2):
+    jump = np.abs(encode(R1) - encode(R2)).sum(axis=-1)
+    return float(np.max(jump / rot.geodesic_angle(R1, R2)))
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: rc.discontinuity_ratio,
+    wrong=[
+        lambda: _mean_ratio,
+        lambda: _frobenius_ratio,
+        lambda: _largest_jump,
+        lambda: _l1_ratio,
+    ],
+)
+def check_discontinuity_ratio(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(encode, R1, R2)`` → max over pairs of ‖p(R1) − p(R2)‖ / angle(R1, R2)."""
+    return grading.check_function(
+        "discontinuity_ratio",
+        answer,
+        _probe_cases(),
+        grading.close(rtol=1e-6),
+        show_inputs=False,
+        quiet=quiet,
+    )
+
+
+# ---------------------------------------------------------------- 3. choose an output for a range
+
+RANGES_DEG = (30.0, 120.0, 180.0)
+
+
+def _as_names(received, expected) -> bool:
+    try:
+        return {str(n) for n in received} == set(expected)
+    except TypeError:
+        return False
+
+
+def _safe_cases() -> list[Case]:
+    return [Case((r,), sorted(rc.safe_outputs(r)), f"motions by up to {r:g}°") for r in RANGES_DEG]
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: rc.safe_outputs,
+    wrong=[
+        lambda: lambda r: {"rpy", "matrix"},  # Table I read literally, for every range
+        lambda: lambda r: {"matrix", "sixd"},  # too cautious for small ranges
+        lambda: lambda r: set(rc.PARAMETERISATIONS) - {"zyz", "axis_angle"},  # ignores 180°
+        lambda: lambda r: {"rpy", "matrix", "sixd"} if r <= 90 else {"matrix", "sixd"},
+    ],
+)
+def check_safe_outputs(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(max_angle_deg)`` → the set of parameterisation names (keys of
+    ``rotation_continuity.PARAMETERISATIONS``) that stay continuous on rotations by up to
+    that angle, as measured by the probe."""
+    return grading.check_function("safe_outputs", answer, _safe_cases(), _as_names, quiet=quiet)
+
+
+# ---------------------------------------------------------------- 4. Gram–Schmidt (6-D → R)
+
+
+def _no_orthogonalisation(d):
+    d = np.asarray(d, dtype=float)
+    b1 = d[:3] / np.linalg.norm(d[:3])
+    b2 = d[3:] / np.linalg.norm(d[3:])
+    return np.stack([b1, b2, np.cross(b1, b2)], axis=-1)
+
+
+def _left_handed(d):
+    R = rot.sixd_to_matrix(d)
+    return np.stack([R[:, 0], R[:, 1], -R[:, 2]], axis=-1)
+
+
+def _rows_not_columns(d):
+    return rot.sixd_to_matrix(d).T
+
+
+def _sixd_cases() -> list[Case]:
+    rng = np.random.default_rng(7)
+    R = rot.rotvec_to_matrix(rng.normal(size=(3, 3)))
+    cases = [Case((rot.matrix_to_sixd(Ri),), Ri, "exact first two columns") for Ri in R]
+    for d in rng.normal(size=(3, 6)):  # what an untrained network might output
+        cases.append(Case((d,), rot.sixd_to_matrix(d), f"raw output {np.round(d, 2).tolist()}"))
+    return cases
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: rot.sixd_to_matrix,
+    wrong=[lambda: _no_orthogonalisation, lambda: _left_handed, lambda: _rows_not_columns],
+)
+def check_sixd_to_matrix(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(d)`` for a 6-vector d = (a1, a2) → the rotation with columns b1, b2, b1 × b2."""
+    return grading.check_function(
+        "sixd_to_matrix", answer, _sixd_cases(), grading.close(atol=1e-9), quiet=quiet
+    )

@@ -1,0 +1,248 @@
+"""Chapter 04 checks: blob centroid, the WH step caps, output shift on the 12-D network."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from course_lib.core import nets, rotations
+from course_lib.course import grading
+from course_lib.course.grading import Case
+from course_lib.wh import experiment as E
+
+CHAPTER = "04"
+
+
+# ---------------------------------------------------------------- 1. the blob centroid
+
+
+def disc_patch(cx: float, cy: float, r: float, shape=(32, 40), bright=200.0, dark=20.0):
+    """A grey patch with one anti-aliased dark disc (coverage by 8×8 supersampling)."""
+    ss = 8
+    h, w = shape
+    ys = (np.arange(h * ss) + 0.5) / ss - 0.5
+    xs = (np.arange(w * ss) + 0.5) / ss - 0.5
+    X, Y = np.meshgrid(xs, ys)
+    cover = ((X - cx) ** 2 + (Y - cy) ** 2 <= r * r).reshape(h, ss, w, ss).mean(axis=(1, 3))
+    return np.round(bright - (bright - dark) * cover)
+
+
+def blob_centroid(patch: np.ndarray, bright: float) -> np.ndarray:
+    """Reference: (x, y) = Σ w·(u, v) / Σ w with darkness w = max(0, bright − I)."""
+    w = np.clip(bright - np.asarray(patch, float), 0.0, None)
+    v, u = np.indices(w.shape)
+    return np.array([(w * u).sum(), (w * v).sum()]) / w.sum()
+
+
+def _binary_centroid(patch, bright):  # thresholds at half darkness: no sub-pixel edge weights
+    mask = np.asarray(patch, float) < bright - (bright - np.min(patch)) / 2
+    v, u = np.nonzero(mask)
+    return np.array([u.mean(), v.mean()])
+
+
+def _row_col(patch, bright):  # (row, column) instead of (x, y)
+    return blob_centroid(patch, bright)[::-1]
+
+
+def _brightness_weighted(patch, bright):  # weights the bright face, not the dark blob
+    w = np.asarray(patch, float)
+    v, u = np.indices(w.shape)
+    return np.array([(w * u).sum(), (w * v).sum()]) / w.sum()
+
+
+def _pixel_corners(patch, bright):  # pixel centres at k + 0.5
+    return blob_centroid(patch, bright) + 0.5
+
+
+def _centroid_cases() -> list[Case]:
+    rng = np.random.default_rng(404)
+    cases = []
+    for _ in range(4):
+        cx, cy, r = rng.uniform(12, 28), rng.uniform(10, 22), rng.uniform(3, 7)
+        patch = disc_patch(cx, cy, r)
+        cases.append(
+            Case((patch, 200.0), blob_centroid(patch, 200.0), f"disc at ({cx:.2f}, {cy:.2f})")
+        )
+    return cases
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: blob_centroid,
+    wrong=[
+        lambda: _binary_centroid,
+        lambda: _row_col,
+        lambda: _brightness_weighted,
+        lambda: _pixel_corners,
+    ],
+)
+def check_blob_centroid(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(patch, bright)`` → (x, y): centre of gravity of the darkness max(0, bright − I)."""
+    return grading.check_function(
+        "blob_centroid",
+        answer,
+        _centroid_cases(),
+        grading.close(atol=1e-6),
+        show_inputs=False,
+        quiet=quiet,
+    )
+
+
+# ---------------------------------------------------------------- 2. the step caps
+
+
+def _componentwise(motion):  # clips each angle and each coordinate separately
+    m = np.asarray(motion, float)
+    cap_r, cap_t = math.radians(0.5), 0.8e-3
+    return np.r_[np.clip(m[:3], -cap_r, cap_r), np.clip(m[3:], -cap_t, cap_t)]
+
+
+def _rpy_scaled(motion):  # scales the roll-pitch-yaw vector instead of the angle-axis angle
+    m = np.asarray(motion, float)
+    angle = float(rotations.geodesic_angle(np.eye(3), rotations.rpy_to_matrix(m[:3])))
+    rot = m[:3] * min(1.0, math.radians(0.5) / angle) if angle > 0 else m[:3]
+    t = m[3:] * min(1.0, 0.8e-3 / np.linalg.norm(m[3:])) if np.any(m[3:]) else m[3:]
+    return np.r_[rot, t]
+
+
+def _one_cap(motion):  # one cap on the whole 6-vector
+    m = np.asarray(motion, float)
+    n = np.linalg.norm(m)
+    return m * min(1.0, math.radians(0.5) / n) if n > 0 else m
+
+
+def _step_cases() -> list[Case]:
+    step = E.WHStep()
+    motions = [
+        ("small: passes unchanged", [0.002, -0.003, 0.001, 1e-4, 2e-4, -3e-4]),
+        ("large rotation, small translation", [0.6, 0.7, -0.2, 1e-4, 0.0, 2e-4]),
+        ("small rotation, large translation", [0.001, 0.0, 0.002, 5e-3, -4e-3, 6e-3]),
+        ("both large", [1.0, -0.5, 0.8, -0.02, 0.01, 0.03]),
+        ("rotation about one axis", [0.0, 0.0, 0.3, 0.0, 0.0, 0.0]),
+    ]
+    return [Case((np.array(m),), step(np.array(m)), label) for label, m in motions]
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: E.WHStep(),
+    wrong=[
+        lambda: _componentwise,
+        lambda: _rpy_scaled,
+        lambda: _one_cap,
+        lambda: lambda m: np.asarray(m, float),  # no caps at all
+    ],
+)
+def check_wh_step(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(M)`` → ΔM: angle-axis angle ≤ 0.5°, translation ≤ 0.8 mm (WH §III)."""
+    return grading.check_function(
+        "wh_step", answer, _step_cases(), grading.close(atol=1e-10), quiet=quiet
+    )
+
+
+# ---------------------------------------------------------------- 3. output shift, 12-D
+
+
+def _network() -> E.NetworkMapping:
+    rng = np.random.default_rng(4)
+    S = rng.normal(0, 5, (40, 12)) + 50
+    M = rng.uniform(-1, 1, (40, 6)) * E.WHConfig().motion_range
+    model = nets.mlp([12, 100, 6], hidden="sigmoid", seed=4)
+    return E.NetworkMapping.from_model(model, E.Normaliser.fit(S, M))
+
+
+def _shift_cases() -> list[Case]:
+    f = _network()
+    rng = np.random.default_rng(44)
+    s_goal = rng.normal(0, 5, 12) + 50
+    cases = [Case((f, s_goal, s_goal), np.zeros(6), "at S_g the shifted network is zero")]
+    for i in range(3):
+        s = rng.normal(0, 5, 12) + 50
+        cases.append(Case((f, s_goal, s), f(s) - f(s_goal), f"another S (#{i + 1})"))
+    return cases
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: lambda f, s_goal: lambda s: f(s) - f(s_goal),
+    wrong=[
+        lambda: lambda f, s_goal: lambda s: f(s - s_goal),  # shifts the input, not eq. 6
+        lambda: lambda f, s_goal: lambda s: f(s_goal) - f(s),  # sign flipped
+        lambda: lambda f, s_goal: lambda s: f(s),  # no shift
+        lambda: lambda f, s_goal: lambda s: f(s) - f(np.zeros_like(s)),  # shifts by f(0)
+    ],
+)
+def check_output_shift(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(f, s_goal)`` → the function S ↦ f(S) − f(S_g) (WH eq. 6) on the 12-D network."""
+
+    def evaluate(f, s_goal, s):
+        return answer(f, s_goal)(s)
+
+    return grading.check_function(
+        "output_shift",
+        evaluate,
+        _shift_cases(),
+        grading.close(atol=1e-12),
+        show_inputs=False,
+        quiet=quiet,
+    )
+
+
+# ---------------------------------------------------------------- observed directions (SVD)
+
+
+def reference_observed_directions(jacobian, rtol):
+    """How many motion directions a sensor group observes: the singular values of its Jacobian
+    (rows: sensor components, columns: motion components) above ``rtol`` × the largest."""
+    s = np.linalg.svd(np.asarray(jacobian, float), compute_uv=False)
+    return int(np.sum(s > rtol * s[0])) if s.size and s[0] > 0 else 0
+
+
+def _with_singular_values(values, rows, seed):
+    """A rows × 6 matrix with the given singular values and random orthonormal bases."""
+    rng = np.random.default_rng(seed)
+    u, _ = np.linalg.qr(rng.normal(size=(rows, rows)))
+    v, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    sigma = np.zeros((rows, 6))
+    sigma[np.arange(len(values)), np.arange(len(values))] = values
+    return u @ sigma @ v.T
+
+
+def _direction_cases() -> list[Case]:
+    images = [3.4, 2.5, 1.2, 0.9, 0.4, 0.03]
+    return [
+        Case((_with_singular_values(images, 8, 1), 0.05), 5, "8 × 6, one weak direction"),
+        Case(
+            (_with_singular_values(np.multiply(images, 100), 8, 2), 0.05), 5, "same, in 1/100 units"
+        ),
+        Case((_with_singular_values([2.0, 0.35, 0.35], 4, 3), 0.05), 3, "4 × 6: rank 3"),
+        Case(
+            (_with_singular_values([3.3, 2.6, 2.2, 0.9, 0.7, 0.5], 12, 4), 0.05), 6, "12 × 6: full"
+        ),
+        Case((_with_singular_values(images, 8, 5), 0.005), 6, "8 × 6 with rtol 0.005"),
+    ]
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: reference_observed_directions,
+    wrong=[
+        lambda: lambda j, rtol: int(np.linalg.matrix_rank(j)),  # the default tolerance: 6
+        lambda: lambda j, rtol: int(min(np.shape(j))),  # the shape, not the rank
+        lambda: lambda j, rtol: int(np.sum(np.linalg.svd(j, compute_uv=False) > rtol)),  # absolute
+        lambda: (
+            lambda j, rtol: int(np.sum(np.abs(np.linalg.eigvals(np.asarray(j)[:6, :6])) > rtol))
+        ),
+    ],
+)
+def check_observed_directions(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(jacobian, rtol)`` → the number of motion directions the sensors observe."""
+    return grading.check_function(
+        "observed_directions",
+        answer,
+        _direction_cases(),
+        grading.equal,
+        show_inputs=False,
+        quiet=quiet,
+    )

@@ -1,0 +1,330 @@
+"""Checks for the exercises: run a student's function (or value) on cases with known answers.
+
+A check never raises on a student's mistake. It prints one line per case and returns a
+:class:`CheckResult`; later cells call :meth:`CheckResult.choose` to use the student's work when
+it passed and the library's reference (with a visible note) when it did not.
+
+Every chapter's checks are registered with :func:`exercise` so that the test suite can show each
+one failing on a deliberately wrong implementation and passing on the reference, and so that the
+batch grader (:mod:`course_lib.course.batch_grade`) can read each exercise's last verdict
+(:data:`RESULTS`). With the environment variable ``COURSE_LIB_CASE_TIMEOUT`` set (seconds), a
+case that runs longer fails as timed out, and the check stops there.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import signal
+import threading
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+PASSED = "passed"
+FAILED = "failed"
+NOT_IMPLEMENTED = "not implemented yet"
+
+_SYMBOL = {PASSED: "✔", FAILED: "✘", NOT_IMPLEMENTED: "…"}
+CASE_TIMEOUT_ENV = "COURSE_LIB_CASE_TIMEOUT"
+
+
+class CaseTimeout(BaseException):
+    """A case ran past the time limit (a BaseException: a student's ``except Exception`` in a
+    loop must not swallow it)."""
+
+
+@dataclass(frozen=True)
+class Case:
+    """One input with its known answer. ``args`` are passed positionally to the function."""
+
+    args: tuple
+    expected: Any
+    label: str = ""
+    kwargs: dict = field(default_factory=dict)
+
+
+@dataclass
+class CaseResult:
+    case: Case
+    status: str
+    received: Any = None
+    message: str = ""
+
+
+@dataclass
+class CheckResult:
+    """The verdict of one check: ``status`` is passed, failed or not implemented yet."""
+
+    name: str
+    cases: list[CaseResult]
+
+    @property
+    def status(self) -> str:
+        states = {c.status for c in self.cases}
+        if states == {PASSED}:
+            return PASSED
+        if NOT_IMPLEMENTED in states:
+            return NOT_IMPLEMENTED
+        return FAILED
+
+    @property
+    def passed(self) -> bool:
+        return self.status == PASSED
+
+    def choose(self, student: Any, reference: Any, reference_name: str = "") -> Any:
+        """Return ``student`` if this check passed, else ``reference`` with a visible note."""
+        if self.passed:
+            print(f"[{self.name}] using your implementation.")
+            return student
+        where = reference_name or getattr(reference, "__qualname__", "the reference")
+        print(f"[{self.name}] {self.status}: falling back to course_lib's {where}.")
+        return reference
+
+    def __repr__(self) -> str:
+        return f"CheckResult({self.name!r}, {self.status}, {len(self.cases)} cases)"
+
+
+def _short(x: Any, limit: int = 160) -> str:
+    if isinstance(x, np.ndarray):
+        text = np.array2string(x, precision=4, suppress_small=True, threshold=12)
+    elif isinstance(x, float):
+        text = f"{x:.6g}"
+    else:
+        text = repr(x)
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def close(rtol: float = 1e-6, atol: float = 1e-8) -> Callable[[Any, Any], bool]:
+    """Comparison: same shape and numerically close (NaN never matches)."""
+
+    def compare(received: Any, expected: Any) -> bool:
+        try:
+            r = np.asarray(received, dtype=float)
+            e = np.asarray(expected, dtype=float)
+        except (TypeError, ValueError):
+            return False
+        return r.shape == e.shape and bool(np.all(np.isfinite(r))) and np.allclose(r, e, rtol, atol)
+
+    return compare
+
+
+def equal(received: Any, expected: Any) -> bool:
+    """Comparison: exact equality (for labels, booleans, integers)."""
+    try:
+        result = received == expected
+        return bool(np.all(result)) if isinstance(result, np.ndarray) else bool(result)
+    except Exception:
+        return False
+
+
+def case_timeout() -> float | None:
+    """Seconds a case may run (``COURSE_LIB_CASE_TIMEOUT``), or None for no limit."""
+    text = os.environ.get(CASE_TIMEOUT_ENV, "").strip()
+    if not text:
+        return None
+    try:
+        seconds = float(text)
+    except ValueError:
+        raise ValueError(f"{CASE_TIMEOUT_ENV}: expected seconds, got {text!r}") from None
+    if not seconds > 0:
+        raise ValueError(f"{CASE_TIMEOUT_ENV}: must be > 0, got {text!r}")
+    return seconds
+
+
+@contextmanager
+def time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`CaseTimeout` in the block after ``seconds`` (SIGALRM: main thread only)."""
+    if seconds is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(signum: int, frame: Any) -> None:
+        raise CaseTimeout(f"timed out after {seconds:g} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _run_case(func: Callable, case: Case, compare: Callable[[Any, Any], bool]) -> CaseResult:
+    limit = case_timeout()  # outside the try: a bad setting is the grader's error
+    try:
+        with time_limit(limit):
+            received = func(*case.args, **case.kwargs)
+    except CaseTimeout as exc:
+        return CaseResult(case, FAILED, message=str(exc))
+    except NotImplementedError:
+        return CaseResult(case, NOT_IMPLEMENTED, message="raises NotImplementedError")
+    except Exception as exc:  # a student's bug must not crash the notebook
+        tb = traceback.extract_tb(exc.__traceback__)
+        where = f" (line {tb[-1].lineno})" if tb else ""
+        return CaseResult(case, FAILED, message=f"raised {type(exc).__name__}: {exc}{where}")
+    try:
+        ok = compare(received, case.expected)
+    except Exception as exc:
+        return CaseResult(case, FAILED, received, f"could not be compared: {exc}")
+    return CaseResult(case, PASSED if ok else FAILED, received)
+
+
+def _print(result: CheckResult, show_inputs: bool) -> None:
+    n_ok = sum(c.status == PASSED for c in result.cases)
+    print(f"{_SYMBOL[result.status]} {result.name}: {result.status} ({n_ok}/{len(result.cases)})")
+    if result.status == NOT_IMPLEMENTED:
+        return
+    for i, cr in enumerate(result.cases, 1):
+        if cr.status == PASSED:
+            continue
+        label = cr.case.label or f"case {i}"
+        print(f"    ✘ {label}")
+        if show_inputs:
+            print(f"      input:    {_short(cr.case.args)}")
+        print(f"      expected: {_short(cr.case.expected)}")
+        print(f"      received: {cr.message or _short(cr.received)}")
+
+
+def check_function(
+    name: str,
+    func: Callable,
+    cases: Sequence[Case],
+    compare: Callable[[Any, Any], bool] | None = None,
+    show_inputs: bool = True,
+    quiet: bool = False,
+) -> CheckResult:
+    """Run ``func`` on every case and print a verdict. Stops at the first NotImplementedError."""
+    compare = compare or close()
+    results: list[CaseResult] = []
+    if not callable(func):
+        results.append(CaseResult(cases[0], FAILED, func, f"expected a function, got {func!r}"))
+    else:
+        for case in cases:
+            cr = _run_case(func, case, compare)
+            results.append(cr)
+            if cr.status == NOT_IMPLEMENTED or cr.message.startswith("timed out"):
+                break
+    result = CheckResult(name, results)
+    if not quiet:
+        _print(result, show_inputs)
+    return result
+
+
+def check_value(
+    name: str,
+    value: Callable[[], Any] | Any,
+    expected: Any,
+    compare: Callable[[Any, Any], bool] | None = None,
+    label: str = "",
+    quiet: bool = False,
+) -> CheckResult:
+    """Check one answer. Pass a zero-argument function to let NotImplementedError be caught."""
+    func = value if callable(value) else (lambda: value)
+    return check_function(name, func, [Case((), expected, label)], compare, False, quiet)
+
+
+def relative_error(tol: float) -> Callable[[Any, Any], bool]:
+    """Comparison for predicted quantities: |received − expected| ≤ tol·|expected|."""
+
+    def compare(received: Any, expected: Any) -> bool:
+        r, e = float(received), float(expected)
+        return math.isfinite(r) and abs(r - e) <= tol * abs(e)
+
+    return compare
+
+
+# ---------------------------------------------------------------- registry of exercises
+
+
+@dataclass(frozen=True)
+class Exercise:
+    """A check together with an answer it must accept and answers it must reject.
+
+    ``check`` takes the student's function (or value) and returns a :class:`CheckResult`;
+    ``reference`` must pass; every element of ``wrong`` must fail.
+    """
+
+    chapter: str
+    name: str
+    check: Callable[..., CheckResult]
+    reference: Callable[[], Any]
+    wrong: tuple[Callable[[], Any], ...]
+
+
+EXERCISES: dict[str, Exercise] = {}
+# the last verdict of each registered check in this process, by key ("01.check_matrix_to_rpy")
+RESULTS: dict[str, CheckResult] = {}
+
+
+def exercise(chapter: str, reference: Callable[[], Any], wrong: Sequence[Callable[[], Any]]):
+    """Register a check. ``reference`` and each of ``wrong`` are factories giving the answer."""
+
+    def decorate(check: Callable[..., CheckResult]) -> Callable[..., CheckResult]:
+        key = f"{chapter}.{check.__name__}"
+        if not wrong:
+            raise ValueError(f"exercise {key}: give at least one wrong implementation")
+        EXERCISES[key] = Exercise(chapter, check.__name__, check, reference, tuple(wrong))
+
+        @functools.wraps(check)
+        def recorded(*args: Any, **kwargs: Any) -> CheckResult:
+            result = check(*args, **kwargs)
+            RESULTS[key] = result
+            return result
+
+        return recorded
+
+    return decorate
+
+
+def verdicts(results: dict[str, CheckResult] | None = None) -> dict[str, dict]:
+    """Check results (default :data:`RESULTS`) as plain data: status, cases passed, and the
+    first failing case."""
+    out = {}
+    for key, result in (RESULTS if results is None else results).items():
+        failing = [(i, c) for i, c in enumerate(result.cases, 1) if c.status != PASSED]
+        where = ""
+        if failing:
+            i, bad = failing[0]
+            label = bad.case.label or f"case {i}"
+            seen = f"expected {_short(bad.case.expected)}, received {_short(bad.received)}"
+            where = f"{label}: {bad.message or seen}"
+        out[key] = {
+            "status": result.status,
+            "cases_passed": sum(c.status == PASSED for c in result.cases),
+            "cases": len(result.cases),
+            "failing_case": where,
+        }
+    return out
+
+
+def not_implemented(*args: Any, **kwargs: Any) -> Any:
+    """A stand-in for an unimplemented exercise (what the student notebook starts with)."""
+    raise NotImplementedError()
+
+
+@dataclass
+class Summary:
+    results: list[CheckResult]
+
+    def assert_all_passed(self) -> None:
+        bad = [r for r in self.results if not r.passed]
+        if bad:
+            raise AssertionError(
+                "checks not passed: " + ", ".join(f"{r.name} ({r.status})" for r in bad)
+            )
+
+
+def summary(*results: CheckResult) -> Summary:
+    """Print one line per exercise check of this notebook."""
+    print("Exercise summary")
+    for r in results:
+        print(f"  {_SYMBOL[r.status]} {r.name}: {r.status}")
+    return Summary(list(results))

@@ -1,0 +1,1 @@
+"""Lampe & Riedmiller: the Jaco cell, success prediction, NFQ short range, long range, combined."""

@@ -1,0 +1,233 @@
+"""The short-range controller (SRC) of LR §VI: NFQ on the hand camera, the predictor as cost.
+
+This module joins :mod:`course_lib.core.nfq` (the learner), :mod:`course_lib.lr.success` (σ and the
+cost) and the Jaco cell: the SRC's state scaling, training on ``JacoGraspEnv`` with LR §VI-C's
+schedule, running a learned policy to a real grasp test, and LR's policy selection (§VI-C,D).
+
+Loading the committed controller (Chapters 07–08 build on it)::
+
+    src = load_src()                  # course_lib/data/lr_src_policy.npz + lr_predictor.npz
+    direction = src(observation)      # (a_x, a_y, a_z) ∈ {−1, 0, 1}³ for JacoCell.step
+    if src.should_grasp(observation): # σ(ι^H) ≥ θ: close the fingers (JacoCell.grasp_test)
+        ...
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from course_lib.core import nfq, paths, validate
+from course_lib.lr.env import JacoGraspEnv, PredictorCost, check_heights, within_heights
+from course_lib.lr.success import SuccessPredictor, load_predictor
+
+POLICY_PATH = paths.DATA / "lr_src_policy.npz"
+PREDICTOR_PATH = paths.DATA / "lr_predictor.npz"
+ACTIVATION = 0.9  # LR §IV-A: the SRC acts while |ι_i^H| ≤ 0.9
+OUTCOMES = ("grasped", "dropped", "lost", "timeout")  # how an SRC run can end
+
+
+def state_bounds(cell: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed [low, high] per SRC state component (ι_x, ι_y, θ0, τ_z, v_x, v_y) for the Q-MLP's
+    input scaling: the image's [−1, 1]; θ0 as measured at the corners of the tool's travel
+    limits, ±0.1 rad; the area's heights; ±2 × the tool speed."""
+    cfg = cell.config
+    lo, hi = cfg.travel_low, cfg.travel_high
+    theta = [
+        cell.reset(tool_xyz=(x, y, cfg.start_height)).theta0
+        for x in (lo[0], hi[0])
+        for y in (lo[1], hi[1])
+    ]
+    v = 2.0 * cfg.speed
+    low = np.array([-1.0, -1.0, min(theta) - 0.1, lo[2], -v, -v])
+    high = np.array([1.0, 1.0, max(theta) + 0.1, hi[2], v, v])
+    return low, high
+
+
+class ShortRangeController:
+    """A learned SRC: greedy actions of a Q-function, σ ≥ θ as the grasp signal.
+
+    ``heights`` (m, ours): σ's verdict counts only with the tool height within this range, the
+    heights of its grasp tests (:class:`~course_lib.lr.env.PredictorCost`); None: always.
+    """
+
+    def __init__(
+        self,
+        q: nfq.GreedyQ,
+        predictor: SuccessPredictor,
+        heights: tuple[float, float] | None = None,
+    ):
+        check_heights(heights)
+        self.q, self.predictor, self.heights = q, predictor, heights
+
+    def action_index(self, observation: Any) -> int:
+        """argmin_b Q(s, b) (LR §V) on s = ``observation.src_state()``; ValueError if the bowl
+        is not visible."""
+        return int(self.q.greedy(observation.src_state())[0])
+
+    def __call__(self, observation: Any) -> np.ndarray:
+        """The greedy direction (a_x, a_y, a_z) ∈ {−1, 0, 1}³ for ``JacoCell.step``."""
+        return self.q.actions[self.action_index(observation)].astype(int)
+
+    def should_grasp(self, observation: Any) -> bool:
+        """σ(ι_x^H, ι_y^H) ≥ θ: the predictor says closing the fingers now would succeed."""
+        if observation.hand is None or not within_heights(observation.tool, self.heights):
+            return False
+        return bool(self.predictor.predicts_success(observation.hand))
+
+    def sigma(self, observation: Any) -> float | None:
+        """σ(ι^H) of the observation, None when the hand camera does not see the bowl."""
+        if observation.hand is None:
+            return None
+        return float(self.predictor(np.asarray(observation.hand, dtype=float)))
+
+
+def load_src(
+    policy: str | Path = POLICY_PATH, predictor: str | Path = PREDICTOR_PATH
+) -> ShortRangeController:
+    """The committed SRC (written by ``python -m course_lib reproduce lr-src``); the height
+    range of σ's verdict is the one stored with the predictor (``metadata["heights"]``)."""
+    sigma = load_predictor(predictor)
+    heights = sigma.metadata.get("heights")
+    return ShortRangeController(
+        nfq.load_policy(policy), sigma, None if heights is None else tuple(heights)
+    )
+
+
+# ---------------------------------------------------------------- running the SRC in the cell
+
+
+@dataclass
+class SRCRun:
+    """One SRC episode from a start pose to a real grasp test (or a stop)."""
+
+    outcome: str  # 'grasped', 'dropped' (grasp test failed), 'lost' (out of view), 'timeout'
+    steps: int
+    hand: np.ndarray  # (steps + 1, 2) hand-image points along the way
+    tool: np.ndarray  # (steps + 1, 3) tool positions (area frame, m)
+    lift: float = 0.0  # m the bowl rose in the grasp test
+
+    @property
+    def success(self) -> bool:
+        return self.outcome == "grasped"
+
+
+def run_src(
+    cell: Any,
+    controller: ShortRangeController,
+    tool_xyz: Sequence[float],
+    bowl_xy: Sequence[float],
+    max_steps: int = 50,
+) -> SRCRun:
+    """Reset the cell to a start pose, act greedily until σ ≥ θ, then test the grasp in physics.
+
+    Stops safely (no grasp) when the bowl leaves the hand camera ('lost') or after
+    ``max_steps`` control periods ('timeout').
+    """
+    max_steps = validate.count(max_steps, "max_steps")
+    obs = cell.reset(tool_xyz=tool_xyz, bowl_xy=bowl_xy)
+    hand, tool = [], []
+    for step in range(max_steps + 1):
+        hand.append(obs.hand if obs.hand is not None else np.full(2, np.nan))
+        tool.append(np.array(obs.tool, float))
+        if obs.hand is None:
+            return SRCRun("lost", step, np.array(hand), np.array(tool))
+        if controller.should_grasp(obs):
+            g = cell.grasp_test()
+            return SRCRun(
+                "grasped" if g.success else "dropped", step, np.array(hand), np.array(tool), g.lift
+            )
+        if step == max_steps:
+            break
+        obs = cell.step(controller(obs))
+    return SRCRun("timeout", max_steps, np.array(hand), np.array(tool))
+
+
+def train_src(
+    predictor: SuccessPredictor,
+    config: nfq.NFQConfig,
+    seed: int = 0,
+    progress: Callable | None = None,
+    heights: tuple[float, float] | None = None,
+) -> tuple[nfq.TrainingResult, Any]:
+    """LR §VI-C: NFQ on ``JacoGraspEnv`` with the predictor's cost (σ ≥ θ: goal at cost 0,
+    else 0.01; the bowl leaving the view: LR's virtual self-transition; with ``heights``, σ's
+    verdict counts only within that τ_z range). Returns the training result and the environment
+    (whose cell can evaluate the policies)."""
+    cfg = predictor.config
+    cost = PredictorCost(predictor, cfg.threshold, cfg.step_cost, heights)
+    env = JacoGraspEnv(cost=cost, max_steps=config.max_steps)
+    low, high = state_bounds(env.cell)
+    learner = nfq.NFQ(nfq.directions_3d(), low, high, config)
+    return nfq.train(env, learner, seed=seed, progress=progress), env
+
+
+def start_poses(
+    cell: Any,
+    bowl_xy: Sequence[float],
+    n: int,
+    rng: np.random.Generator,
+    activation: float = ACTIVATION,
+) -> list[np.ndarray]:
+    """``n`` start poses as LR §VI-C (uniform over the area at start height) whose first hand
+    image shows the bowl inside the activation area |ι_i^H| ≤ ``activation`` (LR §IV-A)."""
+    n = validate.count(n, "n", low=1)
+    validate.real(activation, "activation", low=0.0, high=1.0, open_low=True)
+    cfg = cell.config
+    lo, hi = cfg.area_low, cfg.area_high
+    poses: list[np.ndarray] = []
+    for _ in range(200 * n):
+        tool = np.array([*rng.uniform(lo[:2], hi[:2]), cfg.start_height])
+        obs = cell.reset(tool_xyz=tool, bowl_xy=bowl_xy)
+        if obs.hand is not None and np.abs(obs.hand).max() <= activation:
+            poses.append(tool)
+            if len(poses) == n:
+                return poses
+    raise RuntimeError(f"found only {len(poses)} of {n} start poses with the bowl in view")
+
+
+@dataclass
+class Evaluation:
+    """Episodes of one policy: per start, the bowl, the start and the run."""
+
+    runs: list[SRCRun] = field(default_factory=list)
+    bowls: list[np.ndarray] = field(default_factory=list)
+    starts: list[np.ndarray] = field(default_factory=list)
+
+    @property
+    def successes(self) -> int:
+        return sum(r.success for r in self.runs)
+
+    @property
+    def rate(self) -> float:
+        return self.successes / len(self.runs) if self.runs else float("nan")
+
+    @property
+    def mean_steps(self) -> float:
+        steps = [r.steps for r in self.runs if r.success]
+        return float(np.mean(steps)) if steps else float("nan")
+
+
+def evaluate(
+    cell: Any,
+    controller: ShortRangeController,
+    starts: Sequence[tuple[np.ndarray, np.ndarray]],
+    abort_on_failure: bool = False,
+    max_steps: int = 50,
+    progress: Callable | None = None,
+) -> Evaluation:
+    """Run the SRC from each (tool_xyz, bowl_xy); LR §VI-C aborts a policy at its first failure."""
+    validate.count(max_steps, "max_steps")
+    out = Evaluation()
+    for tool, bowl in progress(starts) if progress else starts:
+        run = run_src(cell, controller, tool, bowl, max_steps)
+        out.runs.append(run)
+        out.bowls.append(np.asarray(bowl, float))
+        out.starts.append(np.asarray(tool, float))
+        if abort_on_failure and not run.success:
+            break
+    return out

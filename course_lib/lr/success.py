@@ -1,0 +1,282 @@
+"""The grasp-success predictor σ(ι_x^H, ι_y^H) → [0, 1] and the cost it defines (LR §IV-B, §VI-A,B).
+
+A grasp test is slow (descend, close, lift, look), so LR learn where grasps succeed once, from
+real tests, and let the learned map stand in for a test after every step of reinforcement
+learning: a 2–30–1 sigmoid MLP trained on 189 (hand-image point, success) pairs with Rprop for
+1000 epochs (LR §VI-B). With a threshold θ = 0.95 it defines the cost (LR §VI-A)
+
+    c(s') = 0 if σ(ι_x^H, ι_y^H) ≥ θ, else 0.01,
+
+and σ ≥ θ is also the signal to close the fingers when the controller runs.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from course_lib.core import artifacts, validate
+from course_lib.core.nets import RpropConfig, mlp, predict, train_rprop
+
+
+@dataclass(frozen=True)
+class SuccessConfig:
+    """The predictor's settings; defaults are LR §VI-A,B's."""
+
+    hidden: int = 30  # LR §VI-B: one hidden layer of 30 sigmoid units
+    epochs: int = 1000  # LR §VI-B: 1000 Rprop epochs
+    threshold: float = 0.95  # θ (LR §VI-A): σ ≥ θ counts as success
+    step_cost: float = 0.01  # LR §VI-A: cost of a state below the threshold
+    ensemble: int = 1  # nets averaged into σ (LR: one); > 1 lowers σ where the nets disagree
+    samples: int = 189  # LR §VI-B: grasp tests the predictor is trained on
+    heldout: int = 200  # fresh grasp tests the held-out figures are measured on
+    seed: int = 0  # initial weights
+
+    def __post_init__(self) -> None:
+        for name in ("hidden", "epochs", "ensemble"):
+            validate.count(getattr(self, name), name, low=1)
+        validate.real(self.threshold, "threshold", low=0.0, high=1.0, open_low=True, open_high=True)
+        validate.positive(self.step_cost, "step_cost")
+        validate.count(self.samples, "samples", low=2)
+        validate.count(self.heldout, "heldout")
+        validate.count(self.seed, "seed")
+
+
+def cost(sigma: np.ndarray | float, threshold: float = 0.95, step_cost: float = 0.01):
+    """LR §VI-A: c(s') = 0 where σ ≥ θ, else ``step_cost`` (elementwise)."""
+    s = validate.array(sigma, "sigma")
+    validate.real(threshold, "threshold", low=0.0, high=1.0, open_low=True)
+    validate.positive(step_cost, "step_cost")
+    c = np.where(s >= threshold, 0.0, step_cost)
+    return float(c) if c.ndim == 0 else c
+
+
+def _points(points: np.ndarray | Iterable[float]) -> np.ndarray:
+    p = validate.array(points, "points", finite=False)
+    p = p.reshape(1, -1) if p.ndim == 1 else p
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f"points must be (ι_x, ι_y) pairs, got shape {np.shape(points)}")
+    if not np.isfinite(p).all():
+        raise ValueError("points contain non-finite values (a missing detection is not a point)")
+    return p
+
+
+class SuccessPredictor:
+    """σ: hand-image points (n × 2, in [−1, 1]²) → predicted success probability in [0, 1].
+
+    With ``config.ensemble`` = k > 1, σ is the mean of k such nets trained from different
+    initial weights (seeds ``seed … seed + k − 1``) on the same tests: where the data are thin
+    the nets disagree and the mean stays below θ (ours; LR train one net).
+    """
+
+    def __init__(self, config: SuccessConfig = SuccessConfig()):
+        self.config = config
+        self.models = [
+            mlp([2, config.hidden, 1], hidden="sigmoid", output="sigmoid", seed=config.seed + i)
+            for i in range(config.ensemble)
+        ]
+        self.metadata: dict = {}
+
+    def fit(self, points: np.ndarray, success: np.ndarray) -> np.ndarray:
+        """Rprop on the squared error for ``config.epochs`` epochs (each net); returns the loss
+        curve (the mean over the nets)."""
+        p = _points(points)
+        y = np.asarray(success, dtype=float).reshape(-1, 1)
+        if len(y) != len(p) or not np.isin(y, (0.0, 1.0)).all():
+            raise ValueError("success must hold one 0/1 label per point")
+        config = RpropConfig(epochs=self.config.epochs)
+        return np.mean([train_rprop(m, p, y, config) for m in self.models], axis=0)
+
+    def __call__(self, points: np.ndarray) -> np.ndarray | float:
+        """σ at each point; a single (ι_x, ι_y) gives a float."""
+        single = np.ndim(points) == 1
+        p = _points(points)
+        s = np.mean([predict(m, p)[:, 0] for m in self.models], axis=0)
+        return float(s[0]) if single else s
+
+    def predicts_success(self, points: np.ndarray) -> np.ndarray | bool:
+        """σ ≥ θ: where the controller would close the fingers."""
+        s = self(points)
+        return bool(s >= self.config.threshold) if np.ndim(s) == 0 else s >= self.config.threshold
+
+    def cost(self, point: np.ndarray) -> float:
+        """LR §VI-A's cost of the state whose hand-image point is ``point``."""
+        return cost(self(point), self.config.threshold, self.config.step_cost)
+
+    def save(self, path: str | Path, metadata: dict | None = None) -> Path:
+        """Weights and metadata as ``.npz`` (plain arrays, loadable without pickle)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        meta = {"config": self.config.__dict__, **(metadata or {})}
+        weights = {
+            f"w{i}_{k}": v.numpy()
+            for i, m in enumerate(self.models)
+            for k, v in m.state_dict().items()
+        }
+        np.savez(path, metadata=np.array(json.dumps(meta)), **weights)
+        return path
+
+
+def load_predictor(path: str | Path) -> SuccessPredictor:
+    """A predictor saved by :meth:`SuccessPredictor.save`; ``.metadata`` holds what was saved.
+
+    :class:`~course_lib.core.artifacts.ArtifactError` naming the file for anything else (a policy
+    file, a truncated file, NaN or missing weights)."""
+    import torch
+
+    with artifacts.open_npz(path, "success predictor", ["metadata"]) as f:
+        meta = artifacts.metadata(f, ["config"])
+        if not isinstance(meta["config"], dict):
+            raise artifacts.ArtifactError(
+                f"its metadata's config is not a dict: {meta['config']!r}"
+            )
+        pred = SuccessPredictor(SuccessConfig(**meta["config"]))
+        for i, model in enumerate(pred.models):
+            head = f"w{i}_"
+            state = {
+                k[len(head) :]: torch.as_tensor(artifacts.array(f, k))
+                for k in f.files
+                if k.startswith(head)
+            }
+            model.load_state_dict(state)
+    pred.metadata = meta
+    return pred
+
+
+# ---------------------------------------------------------------- measuring a predictor
+
+
+def precision_recall(sigma: np.ndarray, success: np.ndarray, threshold: float) -> tuple:
+    """(precision, recall) of the rule σ ≥ θ against observed outcomes.
+
+    Precision: of the points predicted successful, the fraction that really succeeded (NaN if
+    none is predicted); recall: of the real successes, the fraction predicted (NaN if none).
+    """
+    s, y = validate.array(sigma, "sigma").reshape(-1), np.asarray(success, bool).reshape(-1)
+    if len(s) != len(y):
+        raise ValueError(f"sigma has {len(s)} values, success {len(y)}")
+    validate.real(threshold, "threshold")
+    hit = s >= threshold
+    precision = float(np.mean(y[hit])) if hit.any() else float("nan")
+    recall = float(np.mean(hit[y])) if y.any() else float("nan")
+    return precision, recall
+
+
+def accuracy(sigma: np.ndarray, success: np.ndarray, cut: float = 0.5) -> float:
+    """Fraction of outcomes the rule σ ≥ ``cut`` gets right."""
+    s, y = validate.array(sigma, "sigma").reshape(-1), np.asarray(success, bool).reshape(-1)
+    if len(s) != len(y):
+        raise ValueError(f"sigma has {len(s)} values, success {len(y)}")
+    validate.real(cut, "cut")
+    return float(np.mean((s >= cut) == y))
+
+
+def success_map(predictor: Callable[[np.ndarray], np.ndarray], n: int = 81) -> tuple:
+    """σ on an n × n grid over the normalised hand image (LR Fig. 3): (ι_x axis, ι_y axis, σ)."""
+    axis = np.linspace(-1.0, 1.0, validate.count(n, "n", low=2))
+    gx, gy = np.meshgrid(axis, axis)
+    sigma = np.asarray(predictor(np.column_stack([gx.ravel(), gy.ravel()]))).reshape(n, n)
+    return axis, axis, sigma
+
+
+# ---------------------------------------------------------------- grasp tests in the cell
+
+
+@dataclass
+class GraspTests:
+    """Real grasp tests: where the bowl appeared in the hand image and whether the grasp held."""
+
+    points: np.ndarray  # (n, 2) (ι_x^H, ι_y^H) before the test
+    success: np.ndarray  # (n,) bool
+    tool: np.ndarray  # (n, 3) tool position at the start (area frame, m)
+    bowl: np.ndarray  # (n, 2) bowl position (area frame, m)
+    lift: np.ndarray  # (n,) m the bowl rose
+    sim_time: float = 0.0  # simulated seconds the tests took
+
+    def __len__(self) -> int:
+        return len(self.success)
+
+    def arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
+        """The tests as named arrays (for ``np.savez``)."""
+        names = ("points", "success", "tool", "bowl", "lift", "sim_time")
+        return {prefix + k: np.asarray(getattr(self, k)) for k in names}
+
+    @classmethod
+    def from_arrays(cls, f: Any, prefix: str = "") -> GraspTests:
+        return cls(
+            *(f[prefix + k] for k in ("points", "success", "tool", "bowl", "lift")),
+            sim_time=float(f[prefix + "sim_time"]) if prefix + "sim_time" in f.files else 0.0,
+        )
+
+
+def save_grasp_tests(path: str | Path, train: GraspTests, held: GraspTests, metadata: dict):
+    """Training and held-out grasp tests in one ``.npz`` with JSON metadata."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = np.array(json.dumps(metadata))
+    np.savez(path, metadata=meta, **train.arrays("train_"), **held.arrays("held_"))
+    return path
+
+
+def load_grasp_tests(path: str | Path) -> tuple[GraspTests, GraspTests, dict]:
+    """(training tests, held-out tests, metadata) saved by :func:`save_grasp_tests`."""
+    names = ("points", "success", "tool", "bowl", "lift")
+    keys = ["metadata", *(p + k for p in ("train_", "held_") for k in names)]
+    with artifacts.open_npz(path, "grasp-test set", keys) as f:
+        train, held = GraspTests.from_arrays(f, "train_"), GraspTests.from_arrays(f, "held_")
+        meta = artifacts.metadata(f)
+    train.success, held.success = train.success.astype(bool), held.success.astype(bool)
+    return train, held, meta
+
+
+def collect_grasp_tests(
+    cell: Any,
+    n: int,
+    rng: np.random.Generator,
+    window: tuple[float, float] = (0.15, 0.12),
+    heights: tuple[float, float] = (0.05, 0.15),
+    progress: Callable | None = None,
+) -> GraspTests:
+    """``n`` real grasp tests spread over the hand camera's view (LR §VI-B's 189 pairs).
+
+    Each test puts the tool at a uniform offset within ±``window`` (m, x and y) of the bowl at a
+    uniform height in ``heights`` (m), and the bowl at a uniform x on the long side such that
+    the tool stays in the working area; poses where the bowl is not visible are drawn again
+    (they give no point). Uniform offsets cover the image up to its borders; physics decides
+    each label.
+    """
+    n = validate.count(n, "n", low=1)
+    window = validate.reals(window, "window", 2, low=0.0)
+    lo_h, hi_h = validate.reals(heights, "heights", 2, low=0.0, open_low=True)
+    if not lo_h <= hi_h:
+        raise ValueError(f"heights must be (low, high) with low ≤ high, got {heights}")
+    cfg = cell.config
+    lo, hi = cfg.area_low, cfg.area_high
+    rows: list[tuple] = []
+    sim_time = 0.0
+    bar = progress(total=n, desc="grasp tests") if progress else None
+    while len(rows) < n:
+        offset = rng.uniform(-np.asarray(window), np.asarray(window))
+        x_lo = max(-cfg.bowl_range, lo[0] - offset[0])
+        x_hi = min(cfg.bowl_range, hi[0] - offset[0])
+        bowl = np.array([rng.uniform(x_lo, x_hi), 0.0])
+        tool = np.array([*(bowl + offset), rng.uniform(*heights)])
+        if not (lo[1] <= tool[1] <= hi[1]):
+            continue
+        obs = cell.reset(tool_xyz=tool, bowl_xy=bowl)
+        if obs.hand is None:
+            continue
+        outcome = cell.grasp_test()
+        sim_time += outcome.duration
+        rows.append((obs.hand, outcome.success, np.array(obs.tool, float), bowl, outcome.lift))
+        if bar is not None:
+            bar.update()
+    if bar is not None:
+        bar.close()
+    p, s, t, b, lift = (np.array(col) for col in zip(*rows, strict=True))
+    return GraspTests(p, s.astype(bool), t, b, lift, sim_time)

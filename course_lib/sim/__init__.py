@@ -1,0 +1,1 @@
+"""MuJoCo rendering and the animations of robot runs."""

@@ -1,0 +1,1 @@
+"""Image processing: dark-blob centroids (WH) and colour segmentation (LR)."""

@@ -1,0 +1,1 @@
+"""Wei & Hirzinger: rotation parameterisations, toy worlds, the stereo/laser cell, servoing."""
