@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from course_lib.core import seeding
 from course_lib.lr import combined, long_range
 from course_lib.lr.cell import JacoCell
 from course_lib.reproduce import lr_combined as lrx
@@ -49,7 +50,7 @@ def test_first_committed_attempts_replay(cell, model, saved):
     p = lrx.Protocol(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in saved["protocol"].items()}
     )
-    rng = lrx._rng(saved["seed"], 3)
+    rng = seeding.Streams(saved["seed"], lrx.STREAMS).rng("attempts")
     starts = lrx.random_starts(cell, p.attempts, rng, p.start_z_min)
     bowls = lrx.random_bowls(cell, p.attempts, p.bowl_y, rng)
     np.testing.assert_allclose(starts, saved["combined"]["starts"])

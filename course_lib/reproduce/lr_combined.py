@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from course_lib.core import paths
+from course_lib.core import paths, seeding
 from course_lib.lr import combined, long_range
 
 LRC_WEIGHTS = paths.DATA / "lrc_weights.npz"
@@ -98,9 +98,9 @@ def _progress(items, desc: str, enabled: bool = True):
     return tqdm(items, desc=desc, file=sys.stderr, leave=False, disable=not enabled)
 
 
-def _rng(seed: int, stream: int) -> np.random.Generator:
-    """Independent random streams per experiment, so changing one leaves the others' draws."""
-    return np.random.default_rng([seed, stream])
+# Each experiment draws from a stream of its own (seeding.Streams), so changing one experiment's
+# count leaves the others' draws; attempt i of noise level j draws from sub-stream (j, i).
+STREAMS = {"heldout": 1, "lrc_starts": 2, "attempts": 3, "pursuit": 4, "camera": 5, "noise": 6}
 
 
 def random_starts(cell: Any, n: int, rng: np.random.Generator, z_min: float = 0.08) -> np.ndarray:
@@ -259,14 +259,18 @@ def train_and_evaluate_lrc(
     t0 = time.perf_counter()
     model = long_range.train_lrc(pairs, config)
     t_train = time.perf_counter() - t0
-    held = heldout_pairs(cell, config, protocol.heldout_pairs, _rng(seed, 1))
+    held = heldout_pairs(
+        cell, config, protocol.heldout_pairs, seeding.Streams(seed, STREAMS).rng("heldout")
+    )
     err = long_range.prediction_error(model, held)
     A, b = long_range.affine_fit(pairs.table, pairs.tool)
     err_affine = np.linalg.norm(held.table @ A.T + b - held.tool, axis=1)
     direction, ratio = long_range.worst_direction(long_range.image_jacobian(pairs))
 
     grid = bowl_grid(cell, protocol)
-    starts = random_starts(cell, len(grid), _rng(seed, 2), protocol.start_z_min)
+    starts = random_starts(
+        cell, len(grid), seeding.Streams(seed, STREAMS).rng("lrc_starts"), protocol.start_z_min
+    )
     moves = long_range.evaluate_lrc(
         cell, model, grid, starts, progress=lambda x: _progress(x, "LRC moves")
     )
@@ -378,7 +382,7 @@ def combined_experiments(
     seed: int,
 ) -> dict:
     """LR §VIII: random attempts vs the oracle, pursuit per radius, camera errors, image noise."""
-    rng = _rng(seed, 3)
+    rng = seeding.Streams(seed, STREAMS).rng("attempts")
     starts = random_starts(cell, protocol.attempts, rng, protocol.start_z_min)
     bowls = random_bowls(cell, protocol.attempts, protocol.bowl_y, rng)
     res: dict[str, Any] = {
@@ -402,7 +406,7 @@ def combined_experiments(
     }
 
     # Paired designs: every radius, error size and noise level sees the same situations.
-    rng = _rng(seed, 4)
+    rng = seeding.Streams(seed, STREAMS).rng("pursuit")
     n = protocol.pursuit_trials
     starts_p = random_starts(cell, n, rng, protocol.start_z_min)
     phases = rng.uniform(0, 2 * np.pi, n)
@@ -416,7 +420,7 @@ def combined_experiments(
         pursuit[f"{r:.3f}"] = summary
     res["pursuit"] = pursuit
 
-    rng = _rng(seed, 5)
+    rng = seeding.Streams(seed, STREAMS).rng("camera")
     axes = combined.error_axes(protocol.directions)
     n = protocol.error_trials
     starts_r = random_starts(cell, len(axes) * n, rng, protocol.start_z_min).reshape(
@@ -445,7 +449,7 @@ def combined_experiments(
         combined.largest_safe_error(protocol.errors_deg, active)
     )
 
-    rng = _rng(seed, 6)
+    rng = seeding.Streams(seed, STREAMS).rng("noise")
     n = protocol.noise_trials
     starts_n = random_starts(cell, n, rng, protocol.start_z_min)
     bowls_n = random_bowls(cell, n, protocol.bowl_y, rng)
@@ -458,7 +462,7 @@ def combined_experiments(
             starts_n,
             bowls_n,
             observer=combined.ImageNoise(sigma).observer,
-            noise_seed=(seed, 6, j),
+            noise_seed=(seed, STREAMS["noise"], j),
             desc=f"σ={sigma}",
         )
         noise[f"{sigma:g}"] = _attempt_summary(attempts)

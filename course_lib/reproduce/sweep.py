@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from course_lib.core import paths
+from course_lib.core import parallel, paths
 from course_lib.reproduce.headlines import headlines
 
 SUMMARY = paths.DATA / "sweep_summary.json"
@@ -97,6 +97,8 @@ def run_seed(
     folder = Path(out) / f"seed-{seed}"
     folder.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(max(1, int(threads)))  # a section may set its own count
+    # A section's worker pool (core.parallel) gets this task's share of the cores, not all of them.
+    os.environ.setdefault(parallel.ENV, str(max(1, int(threads))))
     t0 = time.perf_counter()
     with open(folder / "log.txt", "w") as log, contextlib.redirect_stderr(log):
         try:
