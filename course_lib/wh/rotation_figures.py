@@ -108,3 +108,122 @@ def plot_learning(runs: Sequence[Run], bins_deg: float = 15.0):
     b.grid(alpha=0.3)
     fig.tight_layout()
     return fig
+
+
+def plot_range_ratios(
+    measured: Mapping[float, Mapping[str, float]], threshold: float, names: Sequence[str] = ()
+):
+    """Table C as a heat-map: ρ over all rotations up to each angle (columns) per
+    parameterisation (rows), log colour, ✘ where ρ exceeds ``threshold`` (unsafe for the range)."""
+    ranges = list(measured)
+    names = list(names) or list(PARAMETERISATIONS)
+    if not ranges:
+        raise ValueError("measured must hold at least one range")
+    ratios = np.array([[measured[r][n] for r in ranges] for n in names])
+    fig, ax = plt.subplots(figsize=(1.2 * len(ranges) + 3.5, 0.45 * len(names) + 1.5))
+    im = ax.imshow(np.log10(ratios), cmap="magma_r", vmin=-0.5, vmax=3, aspect="auto")
+    for i in range(len(names)):
+        for j in range(len(ranges)):
+            mark = " ✘" if ratios[i, j] > threshold else ""
+            ax.text(j, i, f"{ratios[i, j]:.3g}{mark}", ha="center", va="center", fontsize=9,
+                    color="white" if ratios[i, j] > 100 else "black")  # fmt: skip
+    ax.set_xticks(range(len(ranges)), [f"≤ {r:g}°" for r in ranges])
+    ax.set_xlabel("rotations by at most")
+    ax.set_yticks(range(len(names)), [PARAMETERISATIONS[n].label for n in names])
+    fig.colorbar(im, ax=ax, label="log₁₀ max ‖Δp‖ / angle (1/rad)")
+    ax.set_title(f"ρ over a range of motions (✘: ratio > {threshold:g})", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def gimbal_path(
+    turn_deg: np.ndarray, roll0_deg: float = 30.0, yaw0_deg: float = 20.0, to_rpy=None
+) -> tuple[np.ndarray, np.ndarray]:
+    """A frame turning at a constant rate about one fixed axis, R(t) = R_z(ψ₀) R_y(t) R_x(φ₀),
+    and its roll-pitch-yaw (deg) from ``to_rpy`` (default ``rot.matrix_to_rpy``).
+
+    For |t| ≤ 90° the pitch is t; past ±90° the chart's pitch turns back (180° − t) while roll
+    and yaw jump by 180°: the frame moves smoothly, its angles do not (WH Table I, gimbal lock).
+    Returns R (n, 3, 3) and rpy (n, 3).
+    """
+    t = np.deg2rad(np.asarray(turn_deg, dtype=float).reshape(-1))
+    if not np.all(np.isfinite(t)):
+        raise ValueError("turn_deg must be finite")
+    to_rpy = rot.matrix_to_rpy if to_rpy is None else to_rpy
+    start = rot.rot_z(np.deg2rad(yaw0_deg)), rot.rot_x(np.deg2rad(roll0_deg))
+    R = np.array([start[0] @ rot.rot_y(ti) @ start[1] for ti in t])
+    rpy = np.array([np.asarray(to_rpy(Ri), float).reshape(3) for Ri in R])
+    return R, np.rad2deg(rpy)
+
+
+def _broken(y: np.ndarray, jump: float = 90.0) -> np.ndarray:
+    """y with NaN inserted where it jumps by more than ``jump``: plots show the gap, not a wall."""
+    out = y.astype(float).copy()
+    out[1:][np.abs(np.diff(y)) > jump] = np.nan
+    return out
+
+
+def animate_gimbal_sweep(
+    turn_range_deg: tuple[float, float] = (-150.0, 150.0),
+    frames: int = 31,
+    to_rpy=None,
+    fps: float = 5.0,
+    dpi: int = 64,
+):
+    """The gimbal-lock sweep as a clip: the frame of :func:`gimbal_path` in 3-D (left) and its
+    roll, pitch and yaw along the turn (right, a marker at the frame). Returns an
+    ``animation.Clip`` and the shown turns (deg)."""
+    from course_lib.sim import animation
+
+    low, high = map(float, turn_range_deg)
+    if not low < high:
+        raise ValueError(
+            f"turn_range_deg must be (low, high) with low < high, got {turn_range_deg}"
+        )
+    if int(frames) < 2:
+        raise ValueError(f"frames must be ≥ 2, got {frames!r}")
+    shown = np.linspace(low, high, int(frames))
+    R, rpy = gimbal_path(shown, to_rpy=to_rpy)
+    fine = np.linspace(low, high, 601)
+    _, rpy_fine = gimbal_path(fine, to_rpy=to_rpy)
+
+    fig = plt.figure(figsize=(8.0, 3.3), dpi=dpi)
+    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+    ax3.set(xlim=(-1, 1), ylim=(-1, 1), zlim=(-1, 1), xticks=[], yticks=[], zticks=[])
+    ax3.set_box_aspect((1, 1, 1))
+    for k in range(3):  # the fixed frame, faint
+        ax3.plot(*np.stack([np.zeros(3), 0.9 * np.eye(3)[k]], 1), c="0.8", lw=1)
+    axes_lines = [
+        ax3.plot([], [], [], c=c, lw=3, label=n)[0] for c, n in zip("rgb", "xyz", strict=True)
+    ]
+    ax3.legend(loc="upper left", fontsize=7, title="body axes", title_fontsize=7)
+
+    ax = fig.add_subplot(1, 2, 2)
+    markers = []
+    for k, (name, c) in enumerate(
+        zip(("roll φ", "pitch θ", "yaw ψ"), ("C3", "C2", "C0"), strict=True)
+    ):
+        ax.plot(fine, _broken(rpy_fine[:, k]), c=c, lw=1.2, label=name)
+        markers.append(ax.plot([], [], "o", c=c, ms=6)[0])
+    for lock in (-90.0, 90.0):
+        if low <= lock <= high:
+            ax.axvline(lock, c="0.6", ls=":", lw=0.8)
+    cursor = ax.axvline(low, c="k", lw=0.6)
+    ax.set_xlabel("turn t about one axis (deg)")
+    ax.set_ylabel("roll-pitch-yaw (deg)")
+    ax.set_ylim(-190, 230)
+    ax.legend(fontsize=7, loc="upper left", ncol=3)
+    ax.grid(alpha=0.3)
+    title = fig.suptitle("", fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.92))
+
+    def update(i: int) -> None:
+        for k, line in enumerate(axes_lines):
+            line.set_data_3d(*np.stack([np.zeros(3), R[i][:, k]], 1))
+        for k, m in enumerate(markers):
+            m.set_data([shown[i]], [rpy[i, k]])
+        cursor.set_xdata([shown[i]])
+        angles = ", ".join(f"{a:+.0f}°" for a in rpy[i])
+        title.set_text(f"turn t = {shown[i]:+.0f}°: roll, pitch, yaw = {angles}")
+
+    return animation.animate(fig, update, len(shown), fps=fps), shown
