@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from course_lib.course.grading import Case, check_function, equal, exercise
+from course_lib.course.grading import Case, check_function, check_value, equal, exercise
 from course_lib.lr import combined
 
 CHAPTER = "08"
@@ -113,3 +115,253 @@ def check_largest_safe_error(largest_safe_error, quiet=False):
     return check_function(
         "largest_safe_error", largest_safe_error, cases, _same_or_nan, quiet=quiet
     )
+
+
+# ---------------------------------------------------------------- Exercise 4: the hand-over loop
+
+ZONE = np.array([0.4, 0.0])  # the fake's grasp zone in the hand image
+HAND_SCALE = 0.10  # m of table per image unit in the fake's hand camera
+TABLE_SCALE = 0.20  # m of table per image unit in the fake's table camera
+STEP = 0.005  # m per action component and period (the Jaco cell's 5 cm/s × 100 ms)
+HOP = 0.015  # m per period of move_to (the Jaco cell's 15 cm/s × 100 ms)
+
+
+@dataclass(frozen=True)
+class FakeObservation:
+    hand: np.ndarray | None
+    table: np.ndarray | None
+    tool: np.ndarray
+
+
+class FakeCell:
+    """A 2-D stand-in for the Jaco cell with the calls of LR's loop and a log of them.
+
+    The hand camera sees the bowl's offset from the tool, scaled to [−1, 1] (beyond that: not
+    visible); the table camera sees the bowl's position, scaled. ``jumps`` moves the bowl at
+    given frames (a kick), frames in ``table_blind`` have no table point, and ``slippery`` makes
+    every grasp test fail.
+    """
+
+    def __init__(self, tool, bowl, jumps=None, table_blind=(), slippery=False):
+        self.tool, self.bowl = np.array(tool, float), np.array(bowl, float)
+        self.jumps, self.table_blind, self.slippery = dict(jumps or {}), set(table_blind), slippery
+        self.frame, self.log = 0, []
+
+    def observe(self) -> FakeObservation:
+        rel = (self.bowl - self.tool) / HAND_SCALE
+        hand = None if np.max(np.abs(rel)) > 1 else rel
+        table = None if self.frame in self.table_blind else self.bowl / TABLE_SCALE
+        return FakeObservation(hand, table, self.tool.copy())
+
+    def _next(self) -> FakeObservation:
+        self.frame += 1
+        if self.frame in self.jumps:
+            self.bowl = np.array(self.jumps[self.frame], float)
+        return self.observe()
+
+    def step(self, action) -> FakeObservation:
+        """One SRC period: the tool moves by STEP·action (a ∈ {−1, 0, 1}^3; z is ignored)."""
+        a = np.asarray(action)
+        if a.shape != (3,) or not np.all(np.isin(a, (-1, 0, 1))):
+            raise ValueError(f"action must be in {{-1, 0, 1}}^3, got {action!r}")
+        self.tool = self.tool + STEP * a[:2]
+        self.log.append(("step", *(int(v) for v in a)))
+        return self._next()
+
+    def move_to(self, target) -> FakeObservation:
+        """One LRC period: the tool moves up to HOP towards ``target`` (x, y)."""
+        d = np.asarray(target, float)[:2] - self.tool
+        n = float(np.linalg.norm(d))
+        self.tool = self.tool + (d if n <= HOP else d / n * HOP)
+        self.log.append(("move_to", *np.round(target, 6)))
+        return self._next()
+
+    def grasp_test(self) -> bool:
+        self.log.append(("grasp",))
+        hand = self.observe().hand
+        return not self.slippery and hand is not None and np.max(np.abs(hand - ZONE)) < 0.1
+
+
+def fake_lrc(table, bias=(0.0, 0.0)):
+    """The fake's LRC: the bowl's position read back from the table point, plus a bias."""
+    return np.asarray(table) * TABLE_SCALE + np.asarray(bias)
+
+
+def fake_src(obs: FakeObservation) -> np.ndarray:
+    """The fake's SRC: step so that the hand point moves towards the grasp zone."""
+    e = obs.hand - ZONE
+    a = np.where(np.abs(e) > 0.02, np.sign(e), 0.0)
+    return np.array([a[0], a[1], 0], dtype=int)
+
+
+def fake_should_grasp(obs: FakeObservation) -> bool:
+    return obs.hand is not None and bool(np.max(np.abs(obs.hand - ZONE)) <= 0.04)
+
+
+def hand_over(cell, lrc_target, src_action, should_grasp, max_frames=200, lost_frames=10):
+    """One attempt of LR's combined loop (LR §IV-A, Fig. 2), the SRC taking over at once.
+
+    Every frame: SRC inside the activation area (grasp if it decides to, else one SRC step),
+    else LRC towards the target of this frame's table point, else hold still; ``lost_frames``
+    consecutive frames without the bowl end the attempt. Returns (outcome, modes).
+    """
+    modes, blind, obs = [], 0, cell.observe()
+    for _ in range(max_frames):
+        mode = combined.choose_mode(obs.hand, obs.table)
+        modes.append(mode)
+        if mode == "src":
+            blind = 0
+            if should_grasp(obs):
+                return ("grasped" if cell.grasp_test() else "grasp_failed"), modes
+            obs = cell.step(src_action(obs))
+        elif mode == "lrc":
+            blind = 0
+            obs = cell.move_to(lrc_target(obs.table))
+        else:
+            obs = cell.step(np.zeros(3, dtype=int))
+            blind += 1
+            if blind >= lost_frames:
+                return "object_lost", modes
+    return "timeout", modes
+
+
+SCENARIOS = {
+    "nominal: LRC, then the SRC grasps": dict(tool=(0.12, 0.06), bowl=(-0.05, 0.02)),
+    "the bowl is kicked away while the SRC acts": dict(
+        tool=(0.12, 0.06), bowl=(-0.05, 0.02), jumps={12: (-0.17, 0.09)}
+    ),
+    "the table camera misses the first frames": dict(
+        tool=(0.12, 0.06), bowl=(-0.05, 0.02), table_blind=range(4)
+    ),
+    "nobody sees the bowl: give up": dict(
+        tool=(0.12, 0.06), bowl=(-0.05, 0.02), table_blind=range(99)
+    ),
+    "the fingers close but the bowl slips": dict(tool=(0.0, 0.0), bowl=(0.04, 0.0), slippery=True),
+    "a biased LRC: take over during the move": dict(
+        tool=(0.12, 0.06), bowl=(-0.05, 0.02), bias=(-0.2, 0.0)
+    ),
+    "out of time": dict(tool=(0.12, 0.06), bowl=(-0.05, 0.02), max_frames=5),
+}
+
+
+def run_scenario(hand_over_fn, name: str):
+    """Run ``hand_over_fn`` on a fresh fake cell of scenario ``name``: (outcome, modes, calls)."""
+    s = dict(SCENARIOS[name])
+    bias, max_frames = s.pop("bias", (0.0, 0.0)), s.pop("max_frames", 200)
+    cell = FakeCell(**s)
+    outcome, modes = hand_over_fn(
+        cell, lambda t: fake_lrc(t, bias), fake_src, fake_should_grasp, max_frames=max_frames
+    )
+    return outcome, list(modes), cell.log
+
+
+def _latched(cell, lrc_target, src_action, should_grasp, max_frames=200, lost_frames=10):
+    """Once the SRC is in charge it stays in charge (not reactive)."""
+    modes, blind, obs, latched = [], 0, cell.observe(), False
+    for _ in range(max_frames):
+        mode = "src" if latched else combined.choose_mode(obs.hand, obs.table)
+        latched = latched or mode == "src"
+        modes.append(mode)
+        if mode == "src":
+            if obs.hand is not None and should_grasp(obs):
+                return ("grasped" if cell.grasp_test() else "grasp_failed"), modes
+            obs = cell.step(src_action(obs) if obs.hand is not None else np.zeros(3, dtype=int))
+        elif mode == "lrc":
+            obs = cell.move_to(lrc_target(obs.table))
+        else:
+            obs = cell.step(np.zeros(3, dtype=int))
+            blind += 1
+            if blind >= lost_frames:
+                return "object_lost", modes
+    return "timeout", modes
+
+
+def _stale_table(cell, lrc_target, src_action, should_grasp, max_frames=200, lost_frames=10):
+    """Drives on the last table point when the table camera misses the bowl (drives blind)."""
+    modes, last, obs = [], None, cell.observe()
+    for _ in range(max_frames):
+        last = obs.table if obs.table is not None else last
+        mode = combined.choose_mode(obs.hand, last)
+        modes.append(mode)
+        if mode == "src":
+            if should_grasp(obs):
+                return ("grasped" if cell.grasp_test() else "grasp_failed"), modes
+            obs = cell.step(src_action(obs))
+        elif mode == "lrc":
+            obs = cell.move_to(lrc_target(last))
+        else:
+            return "object_lost", modes
+    return "timeout", modes
+
+
+def _settle_first(cell, lrc_target, src_action, should_grasp, max_frames=200, lost_frames=10):
+    """Hands over only once the LRC's move has arrived (our refinement, not LR's rule)."""
+    modes, blind, obs, last, arrived = [], 0, cell.observe(), None, True
+    for _ in range(max_frames):
+        mode = combined.choose_mode(obs.hand, obs.table)
+        if mode == "src" and last == "lrc" and not arrived:
+            mode = "lrc" if obs.table is not None else "hold"
+        modes.append(mode)
+        if mode == "src":
+            blind = 0
+            if should_grasp(obs):
+                return ("grasped" if cell.grasp_test() else "grasp_failed"), modes
+            obs = cell.step(src_action(obs))
+        elif mode == "lrc":
+            blind = 0
+            target = lrc_target(obs.table)
+            obs = cell.move_to(target)
+            arrived = bool(np.linalg.norm(obs.tool - target) < 1e-9)
+        else:
+            obs = cell.step(np.zeros(3, dtype=int))
+            blind += 1
+            if blind >= lost_frames:
+                return "object_lost", modes
+        last = mode
+    return "timeout", modes
+
+
+def _never_gives_up(cell, lrc_target, src_action, should_grasp, max_frames=200, lost_frames=10):
+    """Holds still for ever when nobody sees the bowl."""
+    return hand_over(cell, lrc_target, src_action, should_grasp, max_frames, lost_frames=10**9)
+
+
+def _same_run(received, expected) -> bool:
+    try:
+        outcome, modes, log = received
+        return outcome == expected[0] and list(modes) == expected[1] and log == expected[2]
+    except (TypeError, ValueError):
+        return False
+
+
+@exercise(
+    CHAPTER,
+    reference=lambda: hand_over,
+    wrong=[lambda: _latched, lambda: _stale_table, lambda: _settle_first, lambda: _never_gives_up],
+)
+def check_hand_over(hand_over_fn, quiet=False):
+    """LR's loop on a fake cell: the outcome, the controller of every frame and every call."""
+    cases = [Case((name,), run_scenario(hand_over, name), name) for name in SCENARIOS]
+    return check_function(
+        "hand_over",
+        lambda name: run_scenario(hand_over_fn, name),
+        cases,
+        _same_run,
+        show_inputs=False,
+        quiet=quiet,
+    )
+
+
+def lrc_spells(modes) -> int:
+    """How many separate times the LRC took charge in a run's list of modes."""
+    return sum(m == "lrc" and (k == 0 or modes[k - 1] != "lrc") for k, m in enumerate(modes))
+
+
+KICKED = "the bowl is kicked away while the SRC acts"
+
+
+@exercise(CHAPTER, reference=lambda: lambda: 2, wrong=[lambda: lambda: 1, lambda: lambda: 0])
+def check_predicted_lrc_spells(predicted, quiet=False):
+    """Predict, then run: how often the LRC takes charge when the bowl is kicked (LR §IV-A)."""
+    expected = lrc_spells(run_scenario(hand_over, KICKED)[1])
+    return check_value("predicted_lrc_spells", predicted, expected, equal, KICKED, quiet=quiet)
