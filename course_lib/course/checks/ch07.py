@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from course_lib.course.grading import Case, check_function, exercise
+from course_lib.course.grading import (
+    Case,
+    check_function,
+    check_value,
+    close,
+    exercise,
+    relative_error,
+)
 from course_lib.lr import long_range
 
 CHAPTER = "07"
@@ -121,3 +128,100 @@ def check_worst_direction(worst_direction, quiet=False):
         Case((sheared,), np.linalg.svd(sheared)[2][-1], "a sheared view: not a column of J"),
     ]
     return check_function("worst_direction", worst_direction, cases, _same_axis, quiet=quiet)
+
+
+# ---------------------------------------------------------------- foreshortening (§2)
+
+
+def look_at(eye, target) -> np.ndarray:
+    """Rows: the camera's right, up and viewing axes in the world, for a camera at ``eye``
+    looking at ``target`` with the world's z up."""
+    view = np.asarray(target, float) - np.asarray(eye, float)
+    view /= np.linalg.norm(view)
+    right = np.cross(view, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    return np.array([right, np.cross(right, view), view])
+
+
+def pinhole_ratio(eye, target, focal=1.0, h=1e-4) -> float:
+    """Image motion per table step along the line of sight over that across it, at ``target``.
+
+    A pinhole at ``eye`` looking at the table point ``target`` (z = 0) maps p to
+    focal·(x_c, y_c)/z_c in camera coordinates; the two table steps of length ``h`` are along the
+    horizontal projection of the viewing direction and perpendicular to it.
+    """
+    eye, target = np.asarray(eye, float), np.asarray(target, float)
+    R = look_at(eye, target)
+
+    def image(p):
+        c = R @ (p - eye)
+        return focal * c[:2] / c[2]
+
+    along = np.append((target - eye)[:2], 0.0)
+    along /= np.linalg.norm(along)
+    across = np.array([-along[1], along[0], 0.0])
+    centre = image(target)
+    moved = [np.linalg.norm(image(target + h * d) - centre) for d in (along, across)]
+    return float(moved[0] / moved[1])
+
+
+def depression(eye, target) -> float:
+    """The angle α between the line of sight and the table (radians)."""
+    d = np.asarray(eye, float) - np.asarray(target, float)
+    return float(np.arcsin(d[2] / np.linalg.norm(d)))
+
+
+_VIEWS = [
+    ((0.0, -0.8, 0.6), (0.0, 0.0, 0.0), "a camera behind the area, 37° down"),
+    ((0.5, 0.4, 1.5), (0.0, 0.1, 0.0), "a steep camera, 69° down"),
+    ((-1.2, 0.3, 0.25), (0.1, -0.05, 0.0), "a low camera, 11° down"),
+    ((0.0, -0.8, 0.6), (0.0, 0.0, 0.0), "another focal length changes nothing"),
+]
+
+
+def _cases() -> list[Case]:
+    cases = [Case((e, t), np.sin(depression(e, t)), label) for e, t, label in _VIEWS[:3]]
+    e, t, label = _VIEWS[3]
+    cases.append(Case((e, t), np.sin(depression(e, t)), label, {"focal": 3.0}))
+    return cases
+
+
+def _cosine(eye, target, focal=1.0):
+    return float(np.cos(depression(eye, target)))
+
+
+def _inverted(eye, target, focal=1.0):
+    return float(1.0 / np.sin(depression(eye, target)))
+
+
+def _orthographic(eye, target, focal=1.0):
+    return 1.0  # a view from straight above: no foreshortening
+
+
+def _tangent(eye, target, focal=1.0):
+    return float(np.tan(depression(eye, target)))
+
+
+@exercise(
+    CHAPTER,
+    reference=lambda: lambda eye, target, focal=1.0: pinhole_ratio(eye, target, focal),
+    wrong=[lambda: _cosine, lambda: _inverted, lambda: _orthographic, lambda: _tangent],
+)
+def check_pinhole_ratio(ratio_fn, quiet=False):
+    """The foreshortening of a pinhole view of the table: sin α to first order (§2)."""
+    return check_function("pinhole_ratio", ratio_fn, _cases(), close(1e-3), quiet=quiet)
+
+
+@exercise(
+    CHAPTER,
+    reference=lambda: lambda: 2.0,
+    wrong=[lambda: lambda: 0.5, lambda: lambda: 1.0, lambda: lambda: float(np.sqrt(3))],
+)
+def check_predicted_cover(predicted, quiet=False):
+    """Predict, then run: how much more table a pixel covers along the line of sight at α = 30°."""
+    eye = (0.0, -np.sqrt(3.0), 1.0)  # 2 m from the target, 30° above the table
+    expected = 1.0 / pinhole_ratio(eye, (0.0, 0.0, 0.0))
+    label = "a camera 30° above the table"
+    return check_value(
+        "predicted_cover", predicted, expected, relative_error(0.01), label, quiet=quiet
+    )
