@@ -191,3 +191,70 @@ def check_in_activation_area(answer, quiet: bool = False) -> grading.CheckResult
     return grading.check_function(
         "in_activation_area", answer, _activation_cases(), grading.equal, quiet=quiet
     )
+
+
+# ---------------------------------------------------------------- 5. damped least squares
+
+
+def reference_dls_step(J, e, damping):
+    """Δq = Jᵀ(J Jᵀ + λ² I)⁻¹ e: the damped least-squares step of the cell's IK."""
+    J, e = np.asarray(J, float), np.asarray(e, float)
+    return J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(len(J)), e)
+
+
+def _svd_filter(J, e, damping):
+    """The same step from the SVD: each direction scaled by s/(s² + λ²) (an independent form)."""
+    U, s, Vt = np.linalg.svd(np.asarray(J, float), full_matrices=False)
+    return Vt.T @ (s / (s**2 + damping**2) * (U.T @ np.asarray(e, float)))
+
+
+def _dls_cases() -> list[Case]:
+    rng = np.random.default_rng(3)
+    square = rng.normal(size=(6, 6))
+    singular = square.copy()
+    singular[5] = singular[4]  # two equal rows: one direction the arm cannot move in
+    wide = rng.normal(size=(3, 7))  # a redundant arm: 7 joints, 3 task coordinates
+    near = np.diag([1.0, 1e-3])
+    specs = [
+        ((square, rng.normal(size=6), 0.01), "a well-conditioned 6×6 Jacobian, the cell's λ"),
+        ((square, rng.normal(size=6), 0.5), "heavy damping"),
+        ((singular, rng.normal(size=6), 0.01), "a singular Jacobian"),
+        ((wide, rng.normal(size=3), 0.1), "a redundant 3×7 Jacobian"),
+        ((near, np.array([0.0, 1.0]), 0.01), "near a singularity: the step stays bounded"),
+    ]
+    return [Case(args, _svd_filter(*args), label) for args, label in specs]
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: reference_dls_step,
+    wrong=[
+        lambda: lambda J, e, lam: np.linalg.pinv(J) @ e,  # no damping
+        lambda: lambda J, e, lam: J.T @ np.linalg.solve(J @ J.T + lam * np.eye(len(J)), e),  # λ
+        lambda: lambda J, e, lam: np.asarray(J).T @ e,  # the gradient step
+        lambda: lambda J, e, lam: np.linalg.solve(J + lam * np.eye(len(J)), e),  # J + λI
+    ],
+)
+def check_dls_step(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(J, e, damping)`` → Jᵀ(J Jᵀ + λ² I)⁻¹ e, compared with the SVD form."""
+    return grading.check_function(
+        "dls_step", answer, _dls_cases(), grading.close(rtol=1e-7, atol=1e-9), False, quiet
+    )
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: lambda: 9.9,
+    wrong=[lambda: lambda: 1000.0, lambda: lambda: 0.0, lambda: lambda: 100.0],
+)
+def check_predicted_dls(answer, quiet: bool = False) -> grading.CheckResult:
+    """Predict, then run: Δq_2 for J = diag(1, 0.001), e = (0, 1), λ = 0.01 (s/(s² + λ²))."""
+    expected = float(reference_dls_step(np.diag([1.0, 1e-3]), np.array([0.0, 1.0]), 0.01)[1])
+    return grading.check_value(
+        "predicted_dls",
+        answer,
+        expected,
+        grading.relative_error(0.01),
+        "J = diag(1, 0.001), e = (0, 1), λ = 0.01",
+        quiet=quiet,
+    )
