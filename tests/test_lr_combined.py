@@ -104,3 +104,25 @@ def test_turntable_moves_the_real_bowl(cell):
         cell.set_bowl_xy(table(t))
         cell.step(np.zeros(3, dtype=int))  # one period of physics: the bowl rests where put
         np.testing.assert_allclose(cell.bowl_position[:2], table(t), atol=1e-3)
+
+
+def test_parallel_attempts_equal_the_serial_ones(cell, model):
+    """One attempt of each kind lr-combined runs (plain, oracle, turntable, turned table camera,
+    image noise): two worker processes return the serial attempts exactly, in job order."""
+    short = lrx.short_range(cell)
+    before = cell.reset().table
+    rng = np.random.default_rng(7)
+    starts = lrx.random_starts(cell, 5, rng)
+    bowls = lrx.random_bowls(cell, 5, 0.05, rng)
+    jobs = [
+        *lrx.attempt_jobs(starts[:1], bowls[:1]),
+        *lrx.attempt_jobs(starts[1:2], bowls[1:2], camera=(combined.error_axes(8)[3], 5.0)),
+        *lrx.attempt_jobs(starts[2:3], [combined.Turntable(0.10, phase=1.0)]),
+        *lrx.attempt_jobs(starts[3:4], bowls[3:4], oracle=True),
+        *lrx.attempt_jobs(starts[4:5], bowls[4:5], combined.ImageNoise(0.1).observer, (1, 2)),
+    ]
+    serial = lrx.run_jobs(cell, model, short, jobs, progress=False, workers=1)
+    spread = lrx.run_jobs(cell, model, short, jobs, progress=False, workers=2)
+    assert len({(a.time, a.lrc_frames, a.src_frames) for a in serial}) == len(jobs)  # distinct
+    assert spread == serial
+    np.testing.assert_array_equal(cell.reset().table, before)  # the camera turned back

@@ -8,6 +8,10 @@ camera rotated after training and with image noise. It writes the LRC weights an
 results to the report's artifacts folder (``course_lib/data/``, which the chapters load, with
 ``--update-artifacts``) and a report section.
 
+The attempts are independent, each from a reset: they are drawn first and then run on worker
+processes (:func:`run_jobs`, :mod:`course_lib.core.parallel`; ``COURSE_LIB_WORKERS``), with the
+serial run's results.
+
 The SRC and the success predictor are those in the artifacts folder (this run's ``lr-src``) or
 else the ones Chapter 06 committed (``course_lib/data/``); without either, a scripted stand-in
 that reads the true bowl position is used and the JSON says so (``src_kind``).
@@ -25,8 +29,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
-from course_lib.core import paths, seeding
+from course_lib.core import parallel, paths, seeding
 from course_lib.lr import combined, long_range
 
 LRC_WEIGHTS = paths.DATA / "lrc_weights.npz"
@@ -92,10 +97,10 @@ REDUCED = Protocol(
 )
 
 
-def _progress(items, desc: str, enabled: bool = True):
+def _progress(items, desc: str, enabled: bool = True, **kwargs):
     from tqdm import tqdm
 
-    return tqdm(items, desc=desc, file=sys.stderr, leave=False, disable=not enabled)
+    return tqdm(items, desc=desc, file=sys.stderr, leave=False, disable=not enabled, **kwargs)
 
 
 # Each experiment draws from a stream of its own (seeding.Streams), so changing one experiment's
@@ -327,6 +332,100 @@ def _attempt_summary(attempts: list[combined.Attempt]) -> dict:
     }
 
 
+@dataclass(frozen=True)
+class AttemptJob:
+    """One attempt, everything it needs besides the cell and the controllers: it starts from a
+    reset, so it runs alike in this process and in a worker (:func:`run_jobs`)."""
+
+    start: np.ndarray  # tool (x, y, z), area frame
+    bowl: np.ndarray | combined.Turntable  # a point, or a turntable path
+    oracle: bool = False  # the scripted oracle instead of the combined system
+    config: combined.CombinedConfig = combined.CombinedConfig()
+    camera: tuple[np.ndarray, float] | None = None  # table-camera rotation (axis, degrees)
+    # what the controllers see, from a generator seeded noise_seed (e.g. ImageNoise.observer)
+    observer: Callable[[np.random.Generator], combined.Observer] | None = None
+    noise_seed: tuple[int, ...] = (0,)
+
+
+def run_job(
+    cell: Any, model: long_range.LongRangeController, src: Any, job: AttemptJob
+) -> combined.Attempt:
+    """Reset the cell to the job's start (camera turned if asked, and turned back), run it."""
+    path = job.bowl if isinstance(job.bowl, combined.Turntable) else None
+    if job.camera is not None:
+        combined.rotate_table_camera(cell, *job.camera)
+    try:
+        cell.reset(tool_xyz=job.start, bowl_xy=path(0.0) if path else job.bowl)
+        if job.oracle:
+            return combined.run_oracle(cell, rim_grasp_point, closing_delay=descent_time)
+        see = None
+        if job.observer is not None:
+            see = job.observer(np.random.default_rng(list(job.noise_seed)))
+        return combined.run_attempt(
+            cell,
+            model,
+            src,
+            bowl_path=path,
+            observer=see,
+            closing_delay=descent_time,
+            config=job.config,
+        )
+    finally:
+        if job.camera is not None:
+            cell.reset_table_camera()
+
+
+def run_jobs(
+    cell: Any,
+    model: long_range.LongRangeController,
+    short: ShortRange,
+    jobs: list[AttemptJob],
+    desc: str = "attempts",
+    progress: bool = True,
+    workers: int | None = 1,
+) -> list[combined.Attempt]:
+    """:func:`run_job` for each job, in order, on ``workers`` processes (None: the default
+    count), each with a cell of this config, a copy of the controllers and this process's torch
+    thread count; every job starts from a reset, so the attempts are the serial ones."""
+    workers = parallel.default_workers() if workers is None else workers
+    if workers == 1 or len(jobs) <= 1:
+        return [run_job(cell, model, short.controller, j) for j in _progress(jobs, desc, progress)]
+    scripted = isinstance(short.controller, ScriptedSRC)  # it reads its own cell: rebuilt there
+    return parallel.map_ordered(
+        _worker_job,
+        jobs,
+        workers,
+        initializer=_open_worker,
+        initargs=(
+            cell.config,
+            cell.render_table,
+            model,
+            None if scripted else short.controller,
+            torch.get_num_threads(),
+        ),
+        progress=lambda r, **kw: _progress(r, desc, progress, **kw),
+    )
+
+
+_WORKER: dict = {}  # an attempt worker's cell and controllers
+
+
+def _open_worker(config, render_table: bool, model, src, threads: int) -> None:
+    from course_lib.lr.cell import JacoCell
+
+    torch.set_num_threads(threads)
+    cell = JacoCell(config, render_table)
+    _WORKER.update(cell=cell, model=model, src=ScriptedSRC(cell) if src is None else src)
+
+
+def _worker_job(job: AttemptJob) -> combined.Attempt:
+    return run_job(_WORKER["cell"], _WORKER["model"], _WORKER["src"], job)
+
+
+def _bowl_points(bowls) -> list:
+    return [b if isinstance(b, combined.Turntable) else np.asarray(b, float) for b in bowls]
+
+
 def grasp_attempts(
     cell: Any,
     model: long_range.LongRangeController,
@@ -338,40 +437,48 @@ def grasp_attempts(
     desc: str = "attempts",
     progress: bool = True,
     config: combined.CombinedConfig | None = None,
+    workers: int | None = 1,
 ) -> list[combined.Attempt]:
     """Combined-system attempts from each start; a bowl entry is a point or a turntable path.
 
     ``observer`` (e.g. :meth:`combined.ImageNoise.observer`) gets attempt ``i`` its own generator
     seeded ``[*noise_seed, i]``, so noise draws do not depend on how long other attempts ran.
+    ``workers`` as in :func:`run_jobs`.
     """
-    out = []
-    for i in _progress(range(len(starts)), desc, progress):
-        path = bowls[i] if isinstance(bowls[i], combined.Turntable) else None
-        cell.reset(tool_xyz=starts[i], bowl_xy=path(0.0) if path else bowls[i])
-        see = observer(np.random.default_rng([*noise_seed, i])) if observer is not None else None
-        out.append(
-            combined.run_attempt(
-                cell,
-                model,
-                short.controller,
-                bowl_path=path,
-                observer=see,
-                closing_delay=descent_time,
-                config=config or combined.CombinedConfig(),
-            )
-        )
-    return out
+    return run_jobs(
+        cell,
+        model,
+        short,
+        attempt_jobs(starts, bowls, observer, noise_seed, config),
+        desc,
+        progress,
+        workers,
+    )
+
+
+def attempt_jobs(
+    starts: np.ndarray,
+    bowls: np.ndarray | list[combined.Turntable],
+    observer: Callable[[np.random.Generator], combined.Observer] | None = None,
+    noise_seed: tuple[int, ...] = (0,),
+    config: combined.CombinedConfig | None = None,
+    camera: tuple[np.ndarray, float] | None = None,
+    oracle: bool = False,
+) -> list[AttemptJob]:
+    """The jobs of :func:`grasp_attempts` (``oracle``: of :func:`oracle_attempts`)."""
+    config = config or combined.CombinedConfig()
+    return [
+        AttemptJob(np.asarray(t, float), b, oracle, config, camera, observer, (*noise_seed, i))
+        for i, (t, b) in enumerate(zip(starts, _bowl_points(bowls), strict=True))
+    ]
 
 
 def oracle_attempts(
-    cell: Any, starts: np.ndarray, bowls: np.ndarray, progress: bool = True
+    cell: Any, starts: np.ndarray, bowls: np.ndarray, progress: bool = True, workers: int | None = 1
 ) -> list[combined.Attempt]:
     """The scripted oracle from the same starts and object positions."""
-    out = []
-    for i in _progress(range(len(starts)), "oracle", progress):
-        cell.reset(tool_xyz=starts[i], bowl_xy=bowls[i])
-        out.append(combined.run_oracle(cell, rim_grasp_point, closing_delay=descent_time))
-    return out
+    jobs = attempt_jobs(starts, bowls, oracle=True)
+    return run_jobs(cell, None, scripted_short_range(cell), jobs, "oracle", progress, workers)
 
 
 def combined_experiments(
@@ -380,45 +487,32 @@ def combined_experiments(
     short: ShortRange,
     protocol: Protocol,
     seed: int,
+    workers: int | None = None,
 ) -> dict:
-    """LR §VIII: random attempts vs the oracle, pursuit per radius, camera errors, image noise."""
+    """LR §VIII: random attempts vs the oracle, pursuit per radius, camera errors, image noise.
+
+    All attempts are drawn first (in the order of the streams) and then run as one batch on
+    ``workers`` processes (None: the default count); each starts from a reset.
+    """
+    groups: dict[str, list[AttemptJob]] = {}
     rng = seeding.Streams(seed, STREAMS).rng("attempts")
     starts = random_starts(cell, protocol.attempts, rng, protocol.start_z_min)
     bowls = random_bowls(cell, protocol.attempts, protocol.bowl_y, rng)
-    res: dict[str, Any] = {
-        "starts": starts.tolist(),
-        "bowls": bowls.tolist(),
-        "combined": _attempt_summary(
-            grasp_attempts(cell, model, short, starts, bowls, desc="combined")
-        ),
-        "oracle": _attempt_summary(oracle_attempts(cell, starts, bowls)),
-        "immediate": _attempt_summary(
-            grasp_attempts(
-                cell,
-                model,
-                short,
-                starts,
-                bowls,
-                desc="immediate hand-over",
-                config=combined.CombinedConfig(settle_first=False),
-            )
-        ),
-    }
+    groups["combined"] = attempt_jobs(starts, bowls)
+    groups["oracle"] = attempt_jobs(starts, bowls, oracle=True)
+    groups["immediate"] = attempt_jobs(
+        starts, bowls, config=combined.CombinedConfig(settle_first=False)
+    )
 
     # Paired designs: every radius, error size and noise level sees the same situations.
     rng = seeding.Streams(seed, STREAMS).rng("pursuit")
     n = protocol.pursuit_trials
     starts_p = random_starts(cell, n, rng, protocol.start_z_min)
     phases = rng.uniform(0, 2 * np.pi, n)
-    pursuit = {}
     for r in protocol.radii:
-        tables = [combined.Turntable(r, phase=p) for p in phases]
-        summary = _attempt_summary(
-            grasp_attempts(cell, model, short, starts_p, tables, desc=f"r={r:.3f}")
+        groups[f"pursuit {r:.3f}"] = attempt_jobs(
+            starts_p, [combined.Turntable(r, phase=p) for p in phases]
         )
-        summary["bowl_speed_m_s"] = combined.Turntable(r).speed
-        pursuit[f"{r:.3f}"] = summary
-    res["pursuit"] = pursuit
 
     rng = seeding.Streams(seed, STREAMS).rng("camera")
     axes = combined.error_axes(protocol.directions)
@@ -427,18 +521,42 @@ def combined_experiments(
         len(axes), n, 3
     )
     bowls_r = random_bowls(cell, len(axes) * n, protocol.bowl_y, rng).reshape(len(axes), n, 2)
-    robust = {}
     for deg in protocol.errors_deg:
-        attempts = []
-        for k, axis in enumerate(axes):
-            combined.rotate_table_camera(cell, axis, deg)
-            try:
-                attempts += grasp_attempts(
-                    cell, model, short, starts_r[k], bowls_r[k], desc=f"{deg}°"
-                )
-            finally:
-                cell.reset_table_camera()
-        robust[f"{deg:g}"] = _attempt_summary(attempts)
+        groups[f"robust {deg:g}"] = [
+            job
+            for k, axis in enumerate(axes)
+            for job in attempt_jobs(starts_r[k], bowls_r[k], camera=(axis, float(deg)))
+        ]
+
+    rng = seeding.Streams(seed, STREAMS).rng("noise")
+    n = protocol.noise_trials
+    starts_n = random_starts(cell, n, rng, protocol.start_z_min)
+    bowls_n = random_bowls(cell, n, protocol.bowl_y, rng)
+    for j, sigma in enumerate(protocol.noise_sigmas):
+        groups[f"noise {sigma:g}"] = attempt_jobs(
+            starts_n, bowls_n, combined.ImageNoise(sigma).observer, (seed, STREAMS["noise"], j)
+        )
+
+    jobs = [job for group in groups.values() for job in group]
+    attempts = iter(run_jobs(cell, model, short, jobs, "combined attempts", workers=workers))
+    done = {
+        name: _attempt_summary([next(attempts) for _ in group]) for name, group in groups.items()
+    }
+
+    res: dict[str, Any] = {
+        "starts": starts.tolist(),
+        "bowls": bowls.tolist(),
+        "combined": done["combined"],
+        "oracle": done["oracle"],
+        "immediate": done["immediate"],
+    }
+    pursuit = {}
+    for r in protocol.radii:
+        summary = done[f"pursuit {r:.3f}"]
+        summary["bowl_speed_m_s"] = combined.Turntable(r).speed
+        pursuit[f"{r:.3f}"] = summary
+    res["pursuit"] = pursuit
+    robust = {f"{deg:g}": done[f"robust {deg:g}"] for deg in protocol.errors_deg}
     res["robust"] = robust
     rates = [robust[f"{d:g}"]["success_rate"] for d in protocol.errors_deg]
     res["robust_max_camera_error_deg"] = _finite(
@@ -448,25 +566,7 @@ def combined_experiments(
     res["robust_max_camera_error_deg_activation"] = _finite(
         combined.largest_safe_error(protocol.errors_deg, active)
     )
-
-    rng = seeding.Streams(seed, STREAMS).rng("noise")
-    n = protocol.noise_trials
-    starts_n = random_starts(cell, n, rng, protocol.start_z_min)
-    bowls_n = random_bowls(cell, n, protocol.bowl_y, rng)
-    noise = {}
-    for j, sigma in enumerate(protocol.noise_sigmas):
-        attempts = grasp_attempts(
-            cell,
-            model,
-            short,
-            starts_n,
-            bowls_n,
-            observer=combined.ImageNoise(sigma).observer,
-            noise_seed=(seed, STREAMS["noise"], j),
-            desc=f"σ={sigma}",
-        )
-        noise[f"{sigma:g}"] = _attempt_summary(attempts)
-    res["noise"] = noise
+    res["noise"] = {f"{s:g}": done[f"noise {s:g}"] for s in protocol.noise_sigmas}
     return res
 
 
