@@ -452,6 +452,37 @@ def plot_outside_range(
     return reasons
 
 
+def plot_goal_rho_limits(
+    axes, goals: np.ndarray, limits: dict, counts: dict[str, np.ndarray], rho: float
+) -> None:
+    """ρ* of each shift over a grid of 2-D goals (x, z) as heat-maps, one axis per shift, each
+    cell annotated with ρ* and how many runs at ``rho`` converged (✘: ρ* < rho, the goal repels
+    at that scale factor)."""
+    from matplotlib.colors import TwoSlopeNorm
+
+    goals = np.asarray(goals, float)
+    xs, zs = np.unique(goals[:, 0]), np.unique(goals[:, 1])
+    if len(xs) * len(zs) != len(goals):
+        raise ValueError(f"goals must form a full grid, got {len(goals)} for {len(xs)}×{len(zs)}")
+    col, row = np.searchsorted(xs, goals[:, 0]), np.searchsorted(zs, goals[:, 1])
+    norm = TwoSlopeNorm(
+        vcenter=rho, vmin=0.0, vmax=max(2.0 * rho, max(map(np.max, limits.values())))
+    )
+    for ax, key, title in zip(
+        axes, ("eq5", "eq6"), ("input shift, eq. (5)", "output shift, eq. (6)"), strict=True
+    ):
+        grid = np.full((len(zs), len(xs)), np.nan)
+        grid[row, col] = limits[key]
+        im = ax.pcolormesh(100 * xs, 100 * zs, grid, cmap="RdYlGn", norm=norm, shading="nearest")
+        for r, c, lim, runs in zip(row, col, limits[key], counts[key], strict=True):
+            mark = " ✘" if lim < rho else ""
+            done = int(np.isfinite(runs).sum())
+            ax.text(100 * xs[c], 100 * zs[r], f"{lim:.2f}{mark}\n{done}/{len(runs)}", ha="center",
+                    va="center", fontsize=8)  # fmt: skip
+        ax.set(xlabel="goal x (cm)", ylabel="goal z (cm)", title=f"ρ* of the {title}")
+        ax.figure.colorbar(im, ax=ax, label=f"ρ* (centred on ρ = {rho:g})")
+
+
 def plot_paths_2d(
     axes, two: Learned2D, goal_positions: np.ndarray, start: np.ndarray, rho: float = 0.5
 ) -> list[tuple[int, str, servo.Trajectory]]:
