@@ -2,8 +2,10 @@
 
 For each chapter: open it, Run → Run All Cells, wait until every cell has run and the kernel is
 idle, File → Save Notebook, then check the saved notebook (JupyterLab may leave cells outside the
-viewport out of the DOM) and the page: no errors, a rendered image for every figure cell, and the
-student version's exercise checks print "not implemented yet". A screenshot of each is kept.
+viewport out of the DOM) and the page: no errors, a rendered image for every figure cell, the
+student version's exercise checks print "not implemented yet", and an animation player that shows
+a frame and steps on when its "Next frame" button is pressed (issue #19). Screenshots of the page
+and of the player are kept.
 """
 
 from __future__ import annotations
@@ -18,7 +20,12 @@ from lab_server import LabServer, image_outputs, makes_figure
 from playwright.sync_api import Browser, Page
 
 CHAPTERS = ["00_tour_of_the_cells.ipynb", "02_mapping_convergence.ipynb"]  # a robot cell; none
+# An animation (course_lib.sim.animation, matplotlib's to_jshtml): its player shows a frame once
+# its script has run, and its "Next frame" button moves the player's slider on by one.
+PLAYER = ".jp-NotebookPanel:not(.lm-mod-hidden) .jp-OutputArea .animation"
+SHOWS_FRAME = "img => img.complete && img.naturalWidth > 0"
 RUN_TIMEOUT_MS = 300_000
+ANIMATES = re.compile(r"\b(?:animation\.animate\w*|\w+\.animate_\w+)\(")  # makes a Clip
 CHECK_CALL = re.compile(r"\bch\d\d\.check_\w+\(")  # an exercise check, e.g. ch02.check_rho_limit(
 # The kernel as the status bar names it ("Python 3 (ipykernel) | Idle"; "No Kernel | ..." while
 # the page starts, when the toolbar's execution indicator already claims idle), and the input
@@ -62,7 +69,8 @@ def test_run_all_in_jupyterlab(
     screenshot: Callable[[Page, str], Path],
     note: Callable[[str], None],
 ) -> None:
-    """Run All through the UI: no errors, every figure rendered, exercises report unimplemented."""
+    """Run All through the UI: no errors, every figure rendered, exercises report unimplemented,
+    an animation plays."""
     source = nbformat.read(lab.root_dir / chapter, as_version=4)
     figure_cells = [i for i, c in enumerate(source.cells) if makes_figure(c)]
     check_cells = [i for i, c in enumerate(source.cells) if CHECK_CALL.search(c.source)]
@@ -85,6 +93,18 @@ def test_run_all_in_jupyterlab(
             dom_images.first.evaluate("img => img.decode()")
         screenshot(page, Path(chapter).stem)
         shown = dom_images.first.evaluate("img => img.naturalWidth") if dom_count else 0
+        players = page.locator(PLAYER)
+        player_count, stepped = players.count(), None
+        if player_count:
+            player = players.first
+            player.scroll_into_view_if_needed()
+            player.locator("img").first.wait_for(state="visible")
+            page.wait_for_function(SHOWS_FRAME, arg=player.locator("img").first.element_handle())
+            slider = player.locator("input.anim-slider")
+            before = int(slider.input_value())
+            player.get_by_role("button", name="Next frame").click()
+            stepped = int(slider.input_value()) - before, int(slider.get_attribute("max") or 0) + 1
+            screenshot(page, Path(chapter).stem + "-animation")
         page_text = page.locator(".jp-NotebookPanel:not(.lm-mod-hidden)").text_content() or ""
     except Exception:
         screenshot(page, Path(chapter).stem + "-failed")
@@ -113,3 +133,8 @@ def test_run_all_in_jupyterlab(
     silent = [i for i, ok in zip(check_cells, says, strict=True) if not ok]
     assert check_cells and not silent, f"exercise checks {silent} did not say not implemented"
     assert "not implemented yet" in page_text
+    animations = [i for i, c in enumerate(source.cells) if ANIMATES.search(c.source)]
+    note(f"{chapter}: {player_count} animation players in the DOM, next frame moved {stepped}")
+    assert animations, f"{chapter} plays no animation"
+    assert player_count >= 1, f"{chapter}: no animation player rendered (cells {animations})"
+    assert stepped is not None and stepped[0] == 1 and stepped[1] > 1, stepped
