@@ -41,6 +41,28 @@ _ROTATIONS = [
     Headline("near_reference_relative_error/sixd", "6-D: relative error ≤ 5°"),
 ]
 
+# WH Table II's other methods on the same starts (condition keys of wh_experiment.run_experiment)
+_WH_METHODS = {
+    "linear_output_shift": "linear map",
+    "broyden": "Broyden",
+    "ibvs": "calibrated IBVS",
+    "ibvs_focal_10_pct": "IBVS, focal +10 %",
+    "ibvs_hand_eye_3deg": "IBVS, hand-eye 3°",
+    "ibvs_hand_eye_10deg": "IBVS, hand-eye 10°",
+    "mlp_rho_one": "MLP, ρ = 1",  # the ablations of the MLP: ρ, the noisy copies, both
+    "mlp_no_jitter": "MLP without noisy copies",
+    "mlp_no_jitter_rho_one": "MLP without noisy copies, ρ = 1",
+}
+_WH_TABLE_II = [
+    Headline(f"conditions/{key}/{figure}", f"{name}: {label}")
+    for key, name in _WH_METHODS.items()
+    for figure, label in (
+        ("converged_fraction", "starts converged"),
+        ("image_error_px_step", "image error after 50 steps (px)"),
+        ("range_error_mm_step", "range error after 50 steps (mm)"),
+    )
+]
+
 HEADLINES: dict[str, tuple[Headline, ...]] = {
     "rotations": tuple(_ROTATIONS),
     "mapping": (
@@ -62,7 +84,7 @@ HEADLINES: dict[str, tuple[Headline, ...]] = {
         Headline("test_rms_percent", "held-out RMS error (% of max)"),
         Headline("steps_to_converge_median", "steps to converge (median)"),
         Headline("new_goal_image_error_px_mean", "new goal: image error after 50 steps (px)"),
-        Headline("broyden_converged_fraction", "Broyden baseline: starts converged"),
+        *_WH_TABLE_II,
     ),
     "jaco-cell": (
         Headline("admissible_fraction", "admissible fraction of the mapped area"),

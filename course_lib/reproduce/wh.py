@@ -241,7 +241,9 @@ def condition_rows(figures: dict) -> list[list]:
         "mlp_output_shift": "MLP, output shift (eq. 6)",
         "mlp_input_shift": "MLP, input shift (eq. 5)",
         "mlp_single_reading_goal": "MLP, S_ref from one reading",
-        "mlp_rho_half": "MLP, ρ = 0.5 before the caps",
+        "mlp_rho_one": "MLP, ρ = 1 (the caps alone)",
+        "mlp_no_jitter": "MLP trained without noisy copies",
+        "mlp_no_jitter_rho_one": "MLP without noisy copies, ρ = 1",
         "mlp_noise_free": "MLP, noise-free",
         "mlp_new_goal": "MLP, new goal (eq. 6)",
         "linear_output_shift": "linear least squares, output shift",
@@ -287,11 +289,16 @@ range (ours): roll, pitch, yaw within ±{config.rot_range_deg}°, x, y, z within
 {config.start_min_error[0]:g} px in ΔX, {config.start_min_error[1]:g} px in ΔY and
 {config.start_min_error[2]:g} mm in Δd from the reference (WH Table II). Sensor noise on: image
 points σ = 0.23 px (WH §III), ranges σ = 0.02 mm quantised to 1/48 mm. S_ref is the mean of
-{config.goal_readings} readings at rest.
-{figures["train_samples"]} training samples; the 12×{config.hidden}×6 MLP trained by CG for
-{config.iterations} iterations reaches an RMS error of {figures["train_rms_percent"]:.2f} % of
-each component's maximum on the training set, {figures["test_rms_percent"]:.2f} % on
-{config.test_samples} held-out samples (paper: 4 %). The linear least-squares map:
+{config.goal_readings} readings at rest. Steps below the caps are ρ = {config.rho:g} of the
+recalled motion.
+{figures["train_samples"]} training samples, fitted together with {config.jitter_copies} noisy
+copies of each ({config.jitter_scale:g} × the sensors' spread over {config.noise_readings}
+readings at rest); the 12×{config.hidden}×6 MLP trained by CG for {config.iterations}
+iterations reaches an RMS error of {figures["train_rms_percent"]:.2f} % of each component's
+maximum on the training samples, {figures["test_rms_percent"]:.2f} % on {config.test_samples}
+held-out samples (paper: 4 %); trained on the samples alone
+{figures["no_jitter_train_rms_percent"]:.2f} % / {figures["no_jitter_test_rms_percent"]:.2f} %.
+The linear least-squares map on the same rows:
 {figures["linear_train_rms_percent"]:.2f} % / {figures["linear_test_rms_percent"]:.2f} %.
 Tracking of the Cartesian commands (executed vs commanded, {track["commands"]} capped
 commands): mean {track["position_mm_mean"] * 1e3:.2f} µm,

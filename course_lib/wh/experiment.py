@@ -6,10 +6,15 @@
    its maximum (WH §III).
 2. A 12×100×6 MLP (sigmoid hidden layer, linear output) learns S → M by conjugate gradient for
    280 iterations (``nets.train_cg``); its RMS error is a percentage of each component's maximum.
+   It trains on the 250 samples and on noisy copies of them (training with noise, Bishop 1995):
+   noise of a few times the sensors' own spread, measured from readings at rest, so that the
+   network takes each direction of the motion from the sensors that see it with the least noise
+   (the ranges for the distance and the two tilts) instead of passing image noise into it.
 3. Recursive motion (``servo.recursive_motion``, WH §II-B) with the caps of WH §III: the rotation
-   angle of a step (angle-axis form) at most 0.5°, its translation at most 0.8 mm. The goal is
-   set by output shift (eq. 6, ``servo.output_shift``) with S_g measured at the goal; input shift
-   (eq. 5) for comparison.
+   angle of a step (angle-axis form) at most 0.5°, its translation at most 0.8 mm; below the caps
+   a step is ρ = 0.25 of the recalled motion (eq. 3's scale factor), so that near the goal each
+   step averages the sensor noise of several recalls. The goal is set by output shift (eq. 6,
+   ``servo.output_shift``) with S_g measured at the goal; input shift (eq. 5) for comparison.
 4. Baselines on the same starts: a linear map fitted by least squares to the same samples,
    uncalibrated image-based servoing with a Jacobian estimated online by Broyden updates, and
    calibrated IBVS with the analytic interaction matrix (``course_lib.wh.ibvs``), exactly and
@@ -53,6 +58,7 @@ STREAMS = {
     "sample noise": 5,  # sensor noise while the samples are collected
     "servo noise": 6,  # sensor noise from then on
     "tracking": 7,  # commands of the tracking check
+    "jitter": 8,  # noise of the training samples' noisy copies
 }
 
 
@@ -64,13 +70,16 @@ class WHConfig:
     test_samples: int = 100  # held-out motions (ours) to measure generalisation
     hidden: int = 100  # WH §III: a 12×100×6 network
     iterations: int = 280  # WH §III: 280 conjugate-gradient iterations
+    jitter_copies: int = 10  # noisy copies of each training sample (0: the samples alone)
+    jitter_scale: float = 3.0  # their noise: this many times each sensor's spread at rest
+    noise_readings: int = 20  # readings at rest at the reference that measure that spread
     rot_range_deg: float = 5.0  # training range of roll, pitch and yaw: ±5° (ours)
     trans_range_mm: tuple[float, float, float] = (15.0, 25.0, 7.0)  # of x, y, z: ±mm (ours)
     start_min_error: tuple[float, float, float] = (12.0, 22.0, 0.8)  # WH Table II: px, px, mm
     draws_per_sample: int = 50  # give up when fewer than 1 in this many draws is usable
     rot_cap_deg: float = 0.5  # WH §III: rotation angle of one step ≤ 0.5°
     trans_cap_mm: float = 0.8  # WH §III: translation of one step ≤ 0.8 mm
-    rho: float = 1.0  # scale factor ρ of ΔM = ρ·M before the caps (WH §II-B)
+    rho: float = 0.25  # scale factor ρ of ΔM = ρ·M before the caps (WH §II-B, eq. 3)
     starts: int = 20  # random starts inside the training range (the paper shows one)
     report_step: int = 50  # WH §III: errors quoted after 50 steps
     max_steps: int = 200  # a run that has not converged by then counts as a failure
@@ -94,6 +103,9 @@ class WHConfig:
         for name in names + ("goal_readings",):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be ≥ 1, got {getattr(self, name)}")
+        validate.count(self.jitter_copies, "jitter_copies", low=0)
+        validate.real(self.jitter_scale, "jitter_scale", low=0.0)
+        validate.count(self.noise_readings, "noise_readings", low=2)
         if self.iterations < 0:
             raise ValueError(f"iterations must be ≥ 0, got {self.iterations}")
         if self.max_steps < self.report_step:
@@ -294,6 +306,41 @@ def rms_percent(mapping: Callable, S: np.ndarray, M: np.ndarray, norm: Normalise
     """RMS error in % of each component's maximum (WH §III: 4 % after training)."""
     err = norm.outputs(np.asarray([mapping(s) for s in S])) - norm.outputs(M)
     return float(np.sqrt(np.mean(err**2)) * 100)
+
+
+def sensor_spread(cell: WHCell, readings: int) -> np.ndarray:
+    """Standard deviation of each of the 12 sensor values over ``readings`` looks at rest at the
+    current pose: the sensors' noise, measured without any model of it."""
+    S = np.array([cell.sense() for _ in range(validate.count(readings, "readings", low=2))])
+    return S.std(0, ddof=1)
+
+
+def jittered(
+    S: np.ndarray, M: np.ndarray, noise_std: np.ndarray, copies: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """The samples followed by ``copies`` noisy copies of them: S + N(0, noise_std²) per value,
+    M unchanged. Training on them penalises the mapping's slope along each input in proportion
+    to that input's noise variance (Bishop 1995, "Training with noise is equivalent to Tikhonov
+    regularization")."""
+    S, M = np.asarray(S, float), np.asarray(M, float)
+    std = validate.array(noise_std, "noise_std", (S.shape[1],))
+    if np.any(std < 0):
+        raise ValueError(f"noise_std must be ≥ 0, got {std}")
+    copies = validate.count(copies, "copies", low=0)
+    noisy = [S + rng.normal(size=S.shape) * std for _ in range(copies)]
+    return np.concatenate([S, *noisy]), np.tile(M, (copies + 1, 1))
+
+
+def training_set(
+    S: np.ndarray,
+    M: np.ndarray,
+    config: WHConfig,
+    noise_std: np.ndarray,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """What the mappings are fitted to: the samples and ``config.jitter_copies`` noisy copies
+    with ``config.jitter_scale`` × the sensors' spread at rest ``noise_std`` (:func:`jittered`)."""
+    return jittered(S, M, config.jitter_scale * np.asarray(noise_std), config.jitter_copies, rng)
 
 
 def train(
@@ -654,12 +701,20 @@ def run_experiment(
         S_test, M_test, rejected_test = collect_usable(
             cell, config, config.test_samples, streams.rng("test samples"), bar.update
         )
+    cell.place(cell.reference)
+    spread = sensor_spread(cell, config.noise_readings)
+    S_fit, M_fit = training_set(S_train, M_train, config, spread, streams.rng("jitter"))
     say(f"training 12×{config.hidden}×6 by CG, {config.iterations} iterations")
-    net, history, norm = train(S_train, M_train, config, streams.int_seed("weights"))
-    linear = LinearMapping.fit(S_train, M_train, norm)
+    net, history, norm = train(S_fit, M_fit, config, streams.int_seed("weights"))
+    linear = LinearMapping.fit(S_fit, M_fit, norm)
+    plain, _, plain_norm = train(S_train, M_train, config, streams.int_seed("weights"))
     figures.update(
         train_samples=int(len(S_train)),
+        fitted_rows=int(len(S_fit)),
+        sensor_spread=spread.tolist(),
         rejected_samples=int(rejected + rejected_test),
+        no_jitter_train_rms_percent=rms_percent(plain, S_train, M_train, plain_norm),
+        no_jitter_test_rms_percent=rms_percent(plain, S_test, M_test, plain_norm),
         train_rms_percent=rms_percent(net, S_train, M_train, norm),
         test_rms_percent=rms_percent(net, S_test, M_test, norm),
         linear_train_rms_percent=rms_percent(linear, S_train, M_train, norm),
@@ -725,10 +780,18 @@ def run_experiment(
         "MLP, input shift",
         lambda m: servo_run(cell, servo.input_shift(net, s_ref, s_stable), m, s_ref, ref, config),
     )
-    half = replace(config, rho=0.5)
-    half_runs = runs_of(
-        "MLP, rho = 0.5",
-        lambda m: servo_run(cell, servo.output_shift(net, s_ref), m, s_ref, ref, half),
+    rho_one = replace(config, rho=1.0)
+    rho_one_runs = runs_of(
+        "MLP, rho = 1",
+        lambda m: servo_run(cell, servo.output_shift(net, s_ref), m, s_ref, ref, rho_one),
+    )
+    plain_runs = runs_of(
+        "MLP without noisy copies",
+        lambda m: servo_run(cell, servo.output_shift(plain, s_ref), m, s_ref, ref, config),
+    )
+    plain_rho_one_runs = runs_of(
+        "MLP without noisy copies, rho = 1",
+        lambda m: servo_run(cell, servo.output_shift(plain, s_ref), m, s_ref, ref, rho_one),
     )
     single_runs = runs_of(
         "MLP, S_ref from a single reading",
@@ -758,7 +821,9 @@ def run_experiment(
         "mlp_output_shift": summarise(mlp_runs, config),
         "mlp_input_shift": summarise(input_runs, config),
         "mlp_single_reading_goal": summarise(single_runs, config),
-        "mlp_rho_half": summarise(half_runs, half),
+        "mlp_rho_one": summarise(rho_one_runs, rho_one),
+        "mlp_no_jitter": summarise(plain_runs, config),
+        "mlp_no_jitter_rho_one": summarise(plain_rho_one_runs, rho_one),
         "mlp_noise_free": summarise(free_runs, config),
         "mlp_new_goal": summarise(goal_runs, config),
         "linear_output_shift": summarise(lin_runs, config),
@@ -770,7 +835,7 @@ def run_experiment(
     mlp, free, goal = (
         conditions[k] for k in ("mlp_output_shift", "mlp_noise_free", "mlp_new_goal")
     )
-    inp, halfr = conditions["mlp_input_shift"], conditions["mlp_rho_half"]
+    inp = conditions["mlp_input_shift"]
     figures.update(
         starts=config.starts,
         converged_fraction=mlp["converged_fraction"],
@@ -796,8 +861,6 @@ def run_experiment(
         new_goal_pose_error_deg=goal.get("pose_error_deg_step"),
         input_shift_converged_fraction=inp["converged_fraction"],
         input_shift_steps_median=inp["steps_median"],
-        rho_half_image_error_px_mean=halfr["image_error_px_step"],
-        rho_half_range_error_mm_mean=halfr["range_error_mm_step"],
         linear_baseline_converged_fraction=conditions["linear_output_shift"]["converged_fraction"],
         broyden_converged_fraction=conditions["broyden"]["converged_fraction"],
         ibvs_converged_fraction=conditions["ibvs"]["converged_fraction"],
