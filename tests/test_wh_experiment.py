@@ -2,6 +2,7 @@
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -80,6 +81,12 @@ def test_config_validation():
         E.WHConfig(start_min_error=(12.0, 22.0))
     with pytest.raises(ValueError, match="miscalibrations"):
         E.WHConfig(miscalibrations=(("focal", -1.0, (0.0, 0.0, 0.0)),))
+    with pytest.raises(ValueError, match="jitter_copies"):
+        E.WHConfig(jitter_copies=-1)
+    with pytest.raises(ValueError, match="jitter_scale"):
+        E.WHConfig(jitter_scale=-1.0)
+    with pytest.raises(ValueError, match="noise_readings"):
+        E.WHConfig(noise_readings=1)
 
 
 def test_usable_draws_and_starts_at_wh_scale(cell):
@@ -122,6 +129,41 @@ def test_numpy_network_equals_the_torch_model():
     assert np.allclose(np.array([f(s) for s in S]), expected, atol=1e-12)
     g = E.NetworkMapping.from_arrays(f.arrays())
     assert np.allclose(g(S[0]), f(S[0]))
+
+
+def test_noisy_copies_keep_the_samples_and_add_noise_of_the_given_spread():
+    rng = np.random.default_rng(0)
+    S, M = rng.normal(size=(400, 12)), rng.normal(size=(400, 6))
+    std = np.r_[[0.5] * 8, [0.01] * 4]
+    S2, M2 = E.jittered(S, M, std, 3, np.random.default_rng(1))
+    assert S2.shape == (1600, 12) and np.array_equal(M2, np.tile(M, (4, 1)))
+    assert np.array_equal(S2[:400], S)
+    assert np.allclose((S2[400:] - np.tile(S, (3, 1))).std(0), std, rtol=0.1)
+    assert np.array_equal(E.jittered(S, M, std, 0, rng)[0], S)
+    config = E.WHConfig(jitter_copies=2, jitter_scale=3.0)
+    S3, M3 = E.training_set(S, M, config, std, np.random.default_rng(2))
+    assert S3.shape == (1200, 12) and M3.shape == (1200, 6)
+    assert np.allclose((S3[400:] - np.tile(S, (2, 1))).std(0), 3 * std, rtol=0.1)
+    with pytest.raises(ValueError, match="noise_std"):
+        E.jittered(S, M, -std, 1, rng)
+    with pytest.raises(ValueError, match="noise_std"):
+        E.jittered(S, M, std[:6], 1, rng)
+
+
+def test_sensor_spread_at_rest_is_the_noise_model():
+    """60 readings at rest give each sensor's σ (ranges: σ with the 1/48 mm quantisation)."""
+    c = wh.WHCell(seed=3)
+    try:
+        spread = E.sensor_spread(c, 60)
+        noise = c.config.noise
+        assert np.all(np.abs(spread[:8] / noise.image_px - 1) < 0.4), spread
+        assert np.all(np.abs(spread[8:] / noise.range_mm - 1) < 0.5), spread
+        c.config = replace(c.config, noise=replace(noise, enabled=False))
+        assert np.all(E.sensor_spread(c, 3) < 1e-9)  # the same reading each time
+        with pytest.raises(ValueError, match="readings"):
+            E.sensor_spread(c, 1)
+    finally:
+        c.close()
 
 
 def test_linear_map_recovers_a_linear_world_and_rms_is_in_percent():
