@@ -208,9 +208,9 @@ def test_reduced_training_and_servo_converge_over_seeds(cell):
 
 def test_committed_network_reaches_the_reference():
     """The artifact of ``reproduce wh`` from one start, under five draws of the sensor noise (a
-    fresh cell each, so no other test's draws matter). The network of the training box at WH's
-    scale, measured at noise seeds 0–4: range errors 0.09–0.33 mm after 50 steps (median 0.14),
-    above the paper's 0.08 mm; the image error holds the paper's 0.37 px."""
+    fresh cell each, so no other test's draws matter), with the method's ρ. Measured at noise
+    seeds 0–4: range errors 0.012–0.053 mm after 50 steps (median 0.021), image errors
+    0.17–0.27 px (median 0.21): both within the paper's 0.08 mm and 0.37 px."""
     config = E.WHConfig()
     f = R.load_network()
     start = E.motion_si([4.0, -3.0, 2.0, 5.0, -4.0, 6.0])
@@ -224,8 +224,8 @@ def test_committed_network_reaches_the_reference():
         assert run.converged, (noise_seed, run.reason)
         image.append(run.image_error()[config.report_step])
         ranges.append(run.range_error()[config.report_step])
-    assert max(image) < 0.6 and np.median(image) < 0.37, image  # px
-    assert max(ranges) < 0.45 and np.median(ranges) < 0.2, ranges  # mm
+    assert max(image) < 0.45 and np.median(image) < 0.37, image  # px
+    assert max(ranges) < 0.12 and np.median(ranges) < 0.08, ranges  # mm
 
 
 def test_broyden_baseline_converges(cell):
@@ -267,10 +267,40 @@ def test_committed_results_have_every_issue_key():
         "train_samples train_rms_percent starts converged_fraction image_error_px_start_mean "
         "image_error_px_mean range_error_mm_mean image_error_px_noise_free "
         "range_error_mm_noise_free new_goal_image_error_px_mean new_goal_range_error_mm_mean "
-        "linear_baseline_converged_fraction broyden_converged_fraction seconds"
+        "linear_baseline_converged_fraction broyden_converged_fraction seconds fitted_rows "
+        "sensor_spread no_jitter_train_rms_percent"
     ).split()
     assert set(keys) <= set(figures)
+    assert {*R.METHODS, *R.ABLATIONS} <= set(figures["conditions"])
     assert figures["train_samples"] == 250 and figures["starts"] >= 20
     assert arrays["table_start"].shape == arrays["table_converged"].shape == (4, 3)
     meta = json.loads((R.RESULTS).read_text())["metadata"]
     assert {"seed", "command", "versions"} <= set(meta)
+
+
+def test_table_ii_at_every_seed_reads_the_sweep_summary():
+    """One row per method in Table II's order, a cell per seed ("–" where a seed gave nothing),
+    the range error's spread last; methods the summary lacks are left out."""
+
+    def figure(values):
+        got = [v for v in values.values() if v is not None]
+        return {"values": values, "median": float(np.median(got)), "min": min(got), "max": max(got)}
+
+    summary = {
+        "seeds": [0, 1],
+        "figures": {
+            "converged_fraction": figure({"0": 1.0, "1": 0.95}),
+            "image_error_px_mean": figure({"0": 0.2, "1": 0.25}),
+            "range_error_mm_mean": figure({"0": 0.04, "1": 0.06}),
+            "conditions/ibvs/converged_fraction": figure({"0": 1.0, "1": None}),
+            "conditions/ibvs/image_error_px_step": figure({"0": 0.21, "1": None}),
+            "conditions/ibvs/range_error_mm_step": figure({"0": 0.03, "1": None}),
+        },
+    }
+    rows = R.table_ii_seed_rows(summary, {"miscalibrations": []})
+    assert rows == [
+        ["MLP (WH), output shift", "100%, 0.20 px, 0.040 mm", "95%, 0.25 px, 0.060 mm",
+         "0.050 (0.040–0.060)"],
+        ["calibrated IBVS", "100%, 0.21 px, 0.030 mm", "–", "0.030 (0.030–0.030)"],
+    ]  # fmt: skip
+    assert R.table_ii_seed_header(summary)[1:3] == ["seed 0", "seed 1"]

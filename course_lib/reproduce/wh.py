@@ -224,6 +224,52 @@ def table_ii_methods_rows(figures: dict) -> list[list]:
     return rows
 
 
+ABLATIONS = {  # the MLP without each part of the method that holds the range error down
+    "mlp_rho_one": "MLP, ρ = 1 (the caps alone)",
+    "mlp_no_jitter": "MLP trained without noisy copies",
+    "mlp_no_jitter_rho_one": "MLP without noisy copies, ρ = 1",
+}
+_STEP_FIGURES = ("converged_fraction", "image_error_px_step", "range_error_mm_step")
+
+
+def table_ii_seed_rows(summary: dict, figures: dict) -> list[list]:
+    """Table II at every seed of a sweep (``summary``: one section of the sweep summary): per
+    method and seed "converged, image error, range error" after ``report_step`` steps, then the
+    range error's median (min–max) over the seeds; ``figures`` (one run) names the methods."""
+    paths = {
+        "mlp_output_shift": ("converged_fraction", "image_error_px_mean", "range_error_mm_mean")
+    }
+    names = {**method_names(figures), **ABLATIONS}
+    for key in names:
+        paths.setdefault(key, tuple(f"conditions/{key}/{f}" for f in _STEP_FIGURES))
+    seeds = [str(s) for s in summary["seeds"]]
+    rows = []
+    for key, figure_paths in paths.items():
+        if not all(f in summary["figures"] for f in figure_paths):
+            continue  # a summary from before this method was swept
+        conv, image, ranges = (summary["figures"][f]["values"] for f in figure_paths)
+        cells = [
+            "–"
+            if None in (conv.get(s), image.get(s), ranges.get(s))
+            else f"{conv[s]:.0%}, {image[s]:.2f} px, {ranges[s]:.3f} mm"
+            for s in seeds
+        ]
+        r = summary["figures"][figure_paths[2]]
+        spread = (
+            "–" if r["median"] is None else f"{r['median']:.3f} ({r['min']:.3f}–{r['max']:.3f})"
+        )
+        rows.append([names[key], *cells, spread])
+    return rows
+
+
+def table_ii_seed_header(summary: dict) -> list[str]:
+    return [
+        "method",
+        *(f"seed {s}" for s in summary["seeds"]),
+        "range error (mm): median (min–max)",
+    ]
+
+
 TABLE_II_HEADER = [
     "method",
     "converged",
@@ -241,9 +287,7 @@ def condition_rows(figures: dict) -> list[list]:
         "mlp_output_shift": "MLP, output shift (eq. 6)",
         "mlp_input_shift": "MLP, input shift (eq. 5)",
         "mlp_single_reading_goal": "MLP, S_ref from one reading",
-        "mlp_rho_one": "MLP, ρ = 1 (the caps alone)",
-        "mlp_no_jitter": "MLP trained without noisy copies",
-        "mlp_no_jitter_rho_one": "MLP without noisy copies, ρ = 1",
+        **ABLATIONS,
         "mlp_noise_free": "MLP, noise-free",
         "mlp_new_goal": "MLP, new goal (eq. 6)",
         "linear_output_shift": "linear least squares, output shift",
