@@ -30,7 +30,8 @@ test: $(STAMP)
 ## NumPy, argument checks), since MKL_ENABLE_INSTRUCTIONS changes only PyTorch's kernels.
 KERNEL_SKIP := test_lab_environment test_wheel test_nbgrader test_grade_cli test_release \
 	test_sweep test_animation test_grading test_paths test_readme_figures test_bad_input \
-	test_rotations test_ibvs test_wh_cell test_jaco_cell
+	test_rotations test_ibvs test_wh_cell test_jaco_cell test_cobweb test_rotation_figures \
+	test_mapping_figures test_policy_map test_threshold_view test_camera_error
 test-kernels: $(STAMP)
 	MPLBACKEND=Agg MKL_ENABLE_INSTRUCTIONS=SSE4_2 $(PY) -m pytest -n 2 -q -p no:cacheprovider \
 		$(foreach t,$(KERNEL_SKIP),--ignore=tests/$(t).py) tests
