@@ -105,7 +105,7 @@ def animate_cobweb(webs: Sequence[Cobweb], n: int = 24, fps: float = 4.0, dpi: i
     artists = [_panel(ax, w, xs) for ax, w, xs in zip(axes[0], webs, runs, strict=True)]
     title = fig.suptitle("", fontsize=9)
     fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=7)
-    fig.tight_layout(rect=(0, 0.06, 1, 0.93))
+    fig.tight_layout(rect=(0, 0.1, 1, 0.93))
     paths = [cobweb_path(xs) for xs in runs]
 
     def update(k: int) -> None:
