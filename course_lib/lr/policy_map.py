@@ -16,8 +16,11 @@ from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.colors import ListedColormap
 
 from course_lib.core import nfq
+
+A_Z_COLOURS = ListedColormap(["tab:blue", "black", "tab:red"])  # a_z = −1, 0, +1
 
 
 @dataclass(frozen=True)
@@ -108,12 +111,12 @@ def plot_policy_maps(
         top.contourf(fine, fine, sigma >= threshold, [0.5, 1.5], colors=["#c8e6c9"])
         arrows = top.quiver(
             gx, gy, unit[..., 0], unit[..., 1], m.directions[..., 2],
-            cmap="coolwarm", clim=(-1, 1), angles="xy", scale_units="xy", scale=8, pivot="mid",
-            width=0.012,
+            cmap=A_Z_COLOURS, clim=(-1.5, 1.5), angles="xy", scale_units="xy", scale=9,
+            pivot="mid", width=0.006, headwidth=4,
         )  # fmt: skip
         still = np.all(m.directions[..., :2] == 0, axis=-1)
-        top.scatter(gx[still], gy[still], c=m.directions[..., 2][still], cmap="coolwarm",
-                    vmin=-1, vmax=1, s=12, marker="o")  # fmt: skip
+        top.scatter(gx[still], gy[still], c=m.directions[..., 2][still], cmap=A_Z_COLOURS,
+                    vmin=-1.5, vmax=1.5, s=12, marker="o")  # fmt: skip
         top.set_title(f"greedy action, τ_z = {100 * m.height:.0f} cm", fontsize=9)
         im = bottom.pcolormesh(m.axis, m.axis, m.value, cmap="viridis", vmin=vmin, vmax=vmax,
                                shading="nearest")  # fmt: skip
@@ -124,7 +127,8 @@ def plot_policy_maps(
                 xlim=(-1.1, 1.1), ylim=(1.1, -1.1), xlabel="ι_x^H", ylabel="ι_y^H" if j == 0 else ""
             )
             ax.set_aspect("equal")
-    fig.colorbar(arrows, ax=axes[0].tolist(), label="a_z (−1 down, +1 up)", shrink=0.8)
+    bar = fig.colorbar(arrows, ax=axes[0].tolist(), label="a_z", shrink=0.8, ticks=[-1, 0, 1])
+    bar.ax.set_yticklabels(["down", "level", "up"])
     fig.colorbar(im, ax=axes[1].tolist(), label="predicted cost to go", shrink=0.8)
     return fig
 
