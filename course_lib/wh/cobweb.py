@@ -91,7 +91,7 @@ def plot_cobweb(ax, web: Cobweb, n: int, legend: bool = True) -> np.ndarray:
     return xs
 
 
-def animate_cobweb(webs: Sequence[Cobweb], n: int = 24, fps: float = 4.0, dpi: int = 64):
+def animate_cobweb(webs: Sequence[Cobweb], n: int = 16, fps: float = 3.0, dpi: int = 64):
     """The cobwebs side by side as a clip, one recursion step per frame (frame 0: the start).
     Returns an ``animation.Clip`` and each panel's stations."""
     from course_lib.sim import animation
@@ -117,7 +117,7 @@ def animate_cobweb(webs: Sequence[Cobweb], n: int = 24, fps: float = 4.0, dpi: i
     return animation.animate(fig, update, n + 1, fps=fps), runs
 
 
-def plot_cobwebs(webs: Sequence[Cobweb], n: int = 24, panel_inches: float = 3.2):
+def plot_cobwebs(webs: Sequence[Cobweb], n: int = 16, panel_inches: float = 3.2):
     """Static cobwebs of ``n`` steps side by side (the animation's last frame, or a slider's
     fallback where no widget runs)."""
     if not webs:

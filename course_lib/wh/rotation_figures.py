@@ -165,9 +165,9 @@ def _broken(y: np.ndarray, jump: float = 90.0) -> np.ndarray:
 
 def animate_gimbal_sweep(
     turn_range_deg: tuple[float, float] = (-150.0, 150.0),
-    frames: int = 31,
+    frames: int = 21,
     to_rpy=None,
-    fps: float = 5.0,
+    fps: float = 4.0,
     dpi: int = 64,
 ):
     """The gimbal-lock sweep as a clip: the frame of :func:`gimbal_path` in 3-D (left) and its
