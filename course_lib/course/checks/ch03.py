@@ -218,3 +218,87 @@ def check_largest_stable_rho(answer, quiet: bool = False) -> grading.CheckResult
         show_inputs=False,
         quiet=quiet,
     )
+
+
+# ---------------------------------------------------------------- 5. steps from the loop gain
+
+
+def reference_steps_to_converge(k, rho, ratio):
+    """Steps n until the linearised error |1 − ρk|^n has shrunk by ``ratio`` (≥ 1); inf if never.
+
+    Chapter 02's linearisation: near the goal each step multiplies the recalled motion by
+    1 − ρk, so n = ⌈ln(ratio) / −ln|1 − ρk|⌉, one step when ρk = 1, none when ratio ≤ 1.
+    """
+    q = abs(1.0 - rho * k)
+    if ratio <= 1:
+        return 0
+    if q == 0:
+        return 1
+    if q >= 1:
+        return float("inf")
+    return int(np.ceil(np.log(ratio) / -np.log(q)))
+
+
+def _simulated_steps(k, rho, ratio, limit=100_000):
+    """The same count by running e_{n+1} = (1 − ρk) e_n from e_0 = 1 (an independent form)."""
+    e, n = 1.0, 0
+    while abs(e) * ratio > 1.0:
+        if n >= limit:
+            return float("inf")
+        e, n = (1.0 - rho * k) * e, n + 1
+    return n
+
+
+def _steps_cases() -> list[Case]:
+    specs = [
+        ((1.0, 0.5, 1e3), "the exact slope at ρ = 0.5: halving"),
+        ((1.4, 1.0, 1e3), "overshoot: 1 − ρk < 0 still converges, alternating"),
+        ((0.8, 0.3, 5e5), "a cautious step"),
+        ((1.0, 1.0, 1e6), "ρk = 1: one step"),
+        ((2.5, 1.0, 1e3), "ρk > 2: diverges"),
+        ((1.2, 0.2, 1.0), "nothing to shrink"),
+        ((0.05, 0.7, 50.0), "a tiny loop gain: many steps"),
+    ]
+    return [Case(args, _simulated_steps(*args), label) for args, label in specs]
+
+
+def _same_count(received, expected) -> bool:
+    try:
+        r = float(received)
+    except (TypeError, ValueError):
+        return False
+    return r == expected
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: reference_steps_to_converge,
+    wrong=[
+        lambda: lambda k, rho, r: int(np.floor(np.log(r) / -np.log(abs(1 - rho * k)))),
+        lambda: lambda k, rho, r: int(np.ceil(np.log(r) / -np.log(rho * k))),  # ρk, not 1 − ρk
+        lambda: lambda k, rho, r: int(np.ceil(np.log(r) / abs(np.log(abs(1 - rho * k) + 1e-300)))),
+        lambda: lambda k, rho, r: int(np.ceil(np.log(r) / (rho * k))),  # e^{−ρk}, continuous time
+    ],
+)
+def check_steps_to_converge(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(k, rho, ratio)`` → the steps until |1 − ρk|^n ≤ 1/ratio; inf when |1 − ρk| ≥ 1."""
+    return grading.check_function(
+        "steps_to_converge", answer, _steps_cases(), _same_count, quiet=quiet
+    )
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: lambda: 19,
+    wrong=[lambda: lambda: 10, lambda: lambda: 1, lambda: lambda: 38],
+)
+def check_predicted_steps(answer, quiet: bool = False) -> grading.CheckResult:
+    """Predict, then run: steps at k = 1, ρ = 0.5 from a 0.5 rad motion down to 1e-6 rad."""
+    return grading.check_value(
+        "predicted_steps",
+        answer,
+        reference_steps_to_converge(1.0, 0.5, 0.5 / 1e-6),
+        _same_count,
+        "k = 1, ρ = 0.5, 0.5 rad → 1e-6 rad",
+        quiet=quiet,
+    )
