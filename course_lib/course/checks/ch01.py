@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from course_lib.core import rotations as rot
 from course_lib.course import grading
@@ -203,4 +204,91 @@ def check_sixd_to_matrix(answer, quiet: bool = False) -> grading.CheckResult:
     """``answer(d)`` for a 6-vector d = (a1, a2) → the rotation with columns b1, b2, b1 × b2."""
     return grading.check_function(
         "sixd_to_matrix", answer, _sixd_cases(), grading.close(atol=1e-9), quiet=quiet
+    )
+
+
+# ---------------------------------------------------------------- 5. a matrix to a quaternion
+
+
+def _scipy_quaternion(R):
+    """SciPy's quaternion of R as (w, x, y, z) with w ≥ 0 (w = 0: first non-zero of x, y, z > 0)."""
+    x, y, z, w = Rotation.from_matrix(np.asarray(R, float)).as_quat()
+    q = np.array([w, x, y, z])
+    lead = next((v for v in q if abs(v) > 1e-12), 1.0)
+    return q if lead > 0 else -q
+
+
+def _quaternion_cases() -> list[Case]:
+    half = np.array([1.0, 1.0, 0.0]) / np.sqrt(2)
+    specs = [
+        (np.eye(3), "the identity"),
+        (Rotation.from_rotvec([np.pi / 2, 0, 0]).as_matrix(), "90° about x"),
+        (Rotation.from_rotvec([0, 0, np.pi]).as_matrix(), "180° about z: trace −1"),
+        (Rotation.from_rotvec(np.pi * half).as_matrix(), "180° about (1, 1, 0)/√2"),
+        (Rotation.from_rotvec([0, 0.01, 3.13]).as_matrix(), "just below 180°"),
+        (Rotation.from_rotvec([2.0, -1.0, 0.5]).as_matrix(), "an arbitrary rotation"),
+    ]
+    specs += [(R, "a random rotation") for R in Rotation.random(3, random_state=4).as_matrix()]
+    return [Case((R,), _scipy_quaternion(R), label) for R, label in specs]
+
+
+def _naive_quaternion(R):
+    w = np.sqrt(1 + np.trace(R)) / 2  # divides by zero at 180°
+    return np.array([w, R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / np.array(
+        [1, 4 * w, 4 * w, 4 * w]
+    )
+
+
+def _not_canonical(R):
+    return -rot.matrix_to_quaternion(R)  # the other cover
+
+
+def _conjugate(R):
+    return rot.matrix_to_quaternion(np.asarray(R).T)  # the inverse rotation
+
+
+def _scalar_last(R):
+    return np.roll(rot.matrix_to_quaternion(R), -1)  # (x, y, z, w)
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: rot.matrix_to_quaternion,
+    wrong=[
+        lambda: _naive_quaternion,
+        lambda: _not_canonical,
+        lambda: _conjugate,
+        lambda: _scalar_last,
+    ],
+)
+def check_matrix_to_quaternion(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(R)`` → (w, x, y, z) with w ≥ 0, compared with SciPy, 180° turns included."""
+    return grading.check_function(
+        "matrix_to_quaternion",
+        answer,
+        _quaternion_cases(),
+        grading.close(atol=1e-9),
+        show_inputs=False,
+        quiet=quiet,
+    )
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: lambda: 2.0,
+    wrong=[lambda: lambda: 0.0087, lambda: lambda: 0.0175, lambda: lambda: 1.0],
+)
+def check_predicted_chord(answer, quiet: bool = False) -> grading.CheckResult:
+    """Predict, then run: ‖q(179.5°) − q(180.5°)‖ about z for quaternions with w ≥ 0."""
+    q = [
+        rot.matrix_to_quaternion(Rotation.from_rotvec([0, 0, np.radians(a)]).as_matrix())
+        for a in (179.5, 180.5)
+    ]
+    return grading.check_value(
+        "predicted_chord",
+        answer,
+        float(np.linalg.norm(q[0] - q[1])),
+        grading.relative_error(0.01),
+        "rotations by 179.5° and 180.5° about z",
+        quiet=quiet,
     )
