@@ -208,3 +208,23 @@ def check_rho_limit(answer, quiet: bool = False) -> grading.CheckResult:
         show_inputs=False,
         quiet=quiet,
     )
+
+
+# ---------------------------------------------------------------- 4. predict the fastest ρ
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: lambda: 0.5,
+    wrong=[lambda: lambda: 1.0, lambda: lambda: 0.25, lambda: lambda: 2.0],
+)
+def check_predicted_fastest(answer, quiet: bool = False) -> grading.CheckResult:
+    """Predict, then run: the fastest scale factor as a fraction of ρ* (linearisation)."""
+    return grading.check_value(
+        "predicted_fastest",
+        answer,
+        0.5,  # one step, 1 − ρk = 0, at ρ = 1/k; the boundary ρ* = 2/k
+        grading.relative_error(0.01),
+        "ρ_fastest / ρ*",
+        quiet=quiet,
+    )
