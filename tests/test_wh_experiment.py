@@ -304,3 +304,14 @@ def test_table_ii_at_every_seed_reads_the_sweep_summary():
         ["calibrated IBVS", "100%, 0.21 px, 0.030 mm", "–", "0.030 (0.030–0.030)"],
     ]  # fmt: skip
     assert R.table_ii_seed_header(summary)[1:3] == ["seed 0", "seed 1"]
+    # WH's 0.37 px / 0.08 mm with >= 95 % converged: both MLP seeds; IBVS has one seed only
+    assert R.seeds_within_paper(summary, {"miscalibrations": []}) == {
+        "MLP (WH), output shift": 2,
+        "calibrated IBVS": 1,
+    }
+    assert (
+        R.seeds_within_paper(summary, {"miscalibrations": []}, converged=0.99)[
+            "MLP (WH), output shift"
+        ]
+        == 1
+    )

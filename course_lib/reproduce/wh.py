@@ -232,34 +232,57 @@ ABLATIONS = {  # the MLP without each part of the method that holds the range er
 _STEP_FIGURES = ("converged_fraction", "image_error_px_step", "range_error_mm_step")
 
 
-def table_ii_seed_rows(summary: dict, figures: dict) -> list[list]:
-    """Table II at every seed of a sweep (``summary``: one section of the sweep summary): per
-    method and seed "converged, image error, range error" after ``report_step`` steps, then the
-    range error's median (min–max) over the seeds; ``figures`` (one run) names the methods."""
+def _seed_figures(summary: dict, figures: dict) -> dict[str, tuple[dict, dict, dict]]:
+    """Label → the per-seed values of (converged fraction, image error, range error) after
+    ``report_step`` steps, for every method and ablation the summary holds, in Table II's order."""
     paths = {
         "mlp_output_shift": ("converged_fraction", "image_error_px_mean", "range_error_mm_mean")
     }
     names = {**method_names(figures), **ABLATIONS}
-    for key in names:
-        paths.setdefault(key, tuple(f"conditions/{key}/{f}" for f in _STEP_FIGURES))
+    out = {}
+    for key, label in names.items():
+        figure_paths = paths.get(key, tuple(f"conditions/{key}/{f}" for f in _STEP_FIGURES))
+        if all(f in summary["figures"] for f in figure_paths):  # else: swept before it existed
+            out[label] = tuple(summary["figures"][f] for f in figure_paths)
+    return out
+
+
+def table_ii_seed_rows(summary: dict, figures: dict) -> list[list]:
+    """Table II at every seed of a sweep (``summary``: one section of the sweep summary): per
+    method and seed "converged, image error, range error" after ``report_step`` steps, then the
+    range error's median (min–max) over the seeds; ``figures`` (one run) names the methods."""
     seeds = [str(s) for s in summary["seeds"]]
     rows = []
-    for key, figure_paths in paths.items():
-        if not all(f in summary["figures"] for f in figure_paths):
-            continue  # a summary from before this method was swept
-        conv, image, ranges = (summary["figures"][f]["values"] for f in figure_paths)
+    for label, (conv, image, ranges) in _seed_figures(summary, figures).items():
+        c, i, r = conv["values"], image["values"], ranges["values"]
         cells = [
             "–"
-            if None in (conv.get(s), image.get(s), ranges.get(s))
-            else f"{conv[s]:.0%}, {image[s]:.2f} px, {ranges[s]:.3f} mm"
+            if None in (c.get(s), i.get(s), r.get(s))
+            else f"{c[s]:.0%}, {i[s]:.2f} px, {r[s]:.3f} mm"
             for s in seeds
         ]
-        r = summary["figures"][figure_paths[2]]
+        m = ranges
         spread = (
-            "–" if r["median"] is None else f"{r['median']:.3f} ({r['min']:.3f}–{r['max']:.3f})"
+            "–" if m["median"] is None else f"{m['median']:.3f} ({m['min']:.3f}–{m['max']:.3f})"
         )
-        rows.append([names[key], *cells, spread])
+        rows.append([label, *cells, spread])
     return rows
+
+
+def seeds_within_paper(summary: dict, figures: dict, converged: float = 0.95) -> dict[str, int]:
+    """Label → the number of seeds at which a method held WH's target: at least ``converged``
+    of the starts converged, and the image and range errors after 50 steps at most WH's."""
+    out = {}
+    for label, (conv, image, ranges) in _seed_figures(summary, figures).items():
+        c, i, r = conv["values"], image["values"], ranges["values"]
+        out[label] = sum(
+            None not in (c.get(s), i.get(s), r.get(s))
+            and c[s] >= converged
+            and i[s] <= E.PAPER["image_error_px"]
+            and r[s] <= E.PAPER["range_error_mm"]
+            for s in map(str, summary["seeds"])
+        )
+    return out
 
 
 def table_ii_seed_header(summary: dict) -> list[str]:
