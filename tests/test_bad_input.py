@@ -577,6 +577,8 @@ def test_mapping_world_fields(make, name):
         ("threshold", math.nan),
         ("step_cost", math.inf),
         ("samples", 1),
+        ("checks", 2.5),
+        ("check_level", math.nan),
         ("seed", -1),
     ],
 )

@@ -52,6 +52,41 @@ def test_predictor_learns_two_zones_from_189_labels_over_seeds():
     assert apart.sum() >= 4, apart
 
 
+def synthetic_tests(rng: np.random.Generator):
+    """``collect(n, accept)`` for :func:`success.fit_checked` on :func:`two_zones`: uniform
+    points (the first 189 are the draws of the test above), labelled by the zones."""
+
+    def collect(n, accept):
+        points = []
+        while len(points) < n:
+            p = rng.uniform(-1, 1, 2)
+            if accept is None or accept(p):
+                points.append(p)
+        points, zeros = np.array(points), np.zeros((n, 3))
+        return success.GraspTests(points, two_zones(points), zeros, zeros[:, :2], zeros[:, 0])
+
+    return collect
+
+
+@pytest.mark.slow
+def test_checking_where_sigma_claims_success_makes_sigma_precise_over_seeds():
+    """189 uniform labels, then 150 where the first σ ≥ 0.5, refit (seeds 0–4). Measured
+    (default kernel): precision at 0.95 0.96–0.99 (189 uniform labels alone: 0.55–0.84, the
+    test above), recall 0.76–0.89."""
+    figures = []
+    for seed in range(5):
+        config = success.SuccessConfig(checks=150)
+        pred, tests, history = success.fit_checked(
+            config, synthetic_tests(np.random.default_rng(seed))
+        )
+        assert len(tests) == 339 and len(history) == 1000
+        test = np.random.default_rng(100 + seed).uniform(-1, 1, (2000, 2))
+        figures.append(success.precision_recall(pred(test), two_zones(test), 0.95))
+    precision, recall = np.array(figures).T
+    assert precision.min() > 0.9 and np.median(precision) > 0.95, precision
+    assert np.median(recall) > 0.65, recall
+
+
 def test_a_higher_threshold_is_more_cautious(trained):
     """Raising θ can only shrink the set of states predicted to succeed (LR §IV-B's caution)."""
     pred, _ = trained
@@ -109,7 +144,15 @@ def test_an_ensemble_is_the_mean_of_its_nets_and_round_trips(tmp_path):
 
 @pytest.mark.parametrize(
     "field, value",
-    [("hidden", 0), ("epochs", 0), ("threshold", 1.0), ("step_cost", 0.0), ("ensemble", 0)],
+    [
+        ("hidden", 0),
+        ("epochs", 0),
+        ("threshold", 1.0),
+        ("step_cost", 0.0),
+        ("ensemble", 0),
+        ("checks", -1),
+        ("check_level", 1.0),
+    ],
 )
 def test_config_rejects_invalid_values_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
@@ -124,3 +167,12 @@ def test_bad_points_and_labels_raise():
         pred((np.nan, 0.0))
     with pytest.raises(ValueError, match="success"):
         pred.fit(np.zeros((3, 2)), [0, 1, 2])
+
+
+def test_grasp_tests_keep_only_the_poses_accept_takes(hand_cell):
+    """``accept`` filters poses by their hand point before the (slow) grasp test is made."""
+    rng = np.random.default_rng(0)
+    right = success.collect_grasp_tests(hand_cell, 3, rng, accept=lambda p: p[0] > 0.3)
+    assert len(right) == 3 and np.all(right.points[:, 0] > 0.3), right.points
+    with pytest.raises(ValueError, match="accept"):
+        success.collect_grasp_tests(hand_cell, 1, rng, accept=0.5)

@@ -35,6 +35,10 @@ class SuccessConfig:
     ensemble: int = 1  # nets averaged into σ (LR: one); > 1 lowers σ where the nets disagree
     samples: int = 189  # LR §VI-B: grasp tests the predictor is trained on
     heldout: int = 200  # fresh grasp tests the held-out figures are measured on
+    # ours: grasp tests drawn where the first fit's σ ≥ check_level, added before a refit
+    # (:func:`fit_checked`); 0: LR's single fit on the uniform tests
+    checks: int = 0
+    check_level: float = 0.5
     seed: int = 0  # initial weights
 
     def __post_init__(self) -> None:
@@ -44,6 +48,8 @@ class SuccessConfig:
         validate.positive(self.step_cost, "step_cost")
         validate.count(self.samples, "samples", low=2)
         validate.count(self.heldout, "heldout")
+        validate.count(self.checks, "checks")
+        validate.real(self.check_level, "check_level", low=0.0, high=1.0, open_high=True)
         validate.count(self.seed, "seed")
 
 
@@ -148,6 +154,31 @@ def load_predictor(path: str | Path) -> SuccessPredictor:
     return pred
 
 
+def fit_checked(
+    config: SuccessConfig, collect: Callable[[int, Callable | None], GraspTests]
+) -> tuple[SuccessPredictor, GraspTests, np.ndarray]:
+    """σ from ``config.samples`` uniform tests, then ``config.checks`` tests of its claims.
+
+    ``collect(n, accept)`` makes n grasp tests, keeping only poses whose hand point p has
+    ``accept(p)`` true (None: every pose). With ``config.checks`` > 0, the first fit's σ picks
+    where the extra tests go (σ ≥ ``config.check_level``) and σ is fitted again, from the same
+    initial weights, on all tests (ours; LR §VI-B fit once). Why: a controller acting on σ stops
+    at the first state with σ ≥ θ, i.e. on the edge of the region σ claims, where uniform tests
+    are thinnest and one net's extrapolation decides; testing where σ claims success labels
+    that edge. Returns (σ, all tests used, the last fit's loss curve).
+    """
+    tests = collect(config.samples, None)
+    predictor = SuccessPredictor(config)
+    history = predictor.fit(tests.points, tests.success)
+    if config.checks:
+        first = predictor
+        extra = collect(config.checks, lambda p: first(p) >= config.check_level)
+        tests = tests.extend(extra)
+        predictor = SuccessPredictor(config)
+        history = predictor.fit(tests.points, tests.success)
+    return predictor, tests, history
+
+
 # ---------------------------------------------------------------- measuring a predictor
 
 
@@ -206,6 +237,12 @@ class GraspTests:
         names = ("points", "success", "tool", "bowl", "lift", "sim_time")
         return {prefix + k: np.asarray(getattr(self, k)) for k in names}
 
+    def extend(self, other: GraspTests) -> GraspTests:
+        """These tests followed by ``other``'s."""
+        names = ("points", "success", "tool", "bowl", "lift")
+        arrays = (np.concatenate([getattr(self, k), getattr(other, k)]) for k in names)
+        return GraspTests(*arrays, sim_time=self.sim_time + other.sim_time)
+
     @classmethod
     def from_arrays(cls, f: Any, prefix: str = "") -> GraspTests:
         return cls(
@@ -241,6 +278,7 @@ def collect_grasp_tests(
     window: tuple[float, float] = (0.15, 0.12),
     heights: tuple[float, float] = (0.05, 0.15),
     progress: Callable | None = None,
+    accept: Callable[[np.ndarray], bool] | None = None,
 ) -> GraspTests:
     """``n`` real grasp tests spread over the hand camera's view (LR §VI-B's 189 pairs).
 
@@ -248,9 +286,12 @@ def collect_grasp_tests(
     uniform height in ``heights`` (m), and the bowl at a uniform x on the long side such that
     the tool stays in the working area; poses where the bowl is not visible are drawn again
     (they give no point). Uniform offsets cover the image up to its borders; physics decides
-    each label.
+    each label. With ``accept``, poses whose hand point p has ``accept(p)`` false are drawn
+    again too (RuntimeError after 1000 draws per test asked for).
     """
     n = validate.count(n, "n", low=1)
+    if accept is not None:
+        validate.function(accept, "accept", "hand point (2,) -> bool")
     window = validate.reals(window, "window", 2, low=0.0)
     lo_h, hi_h = validate.reals(heights, "heights", 2, low=0.0, open_low=True)
     if not lo_h <= hi_h:
@@ -260,7 +301,9 @@ def collect_grasp_tests(
     rows: list[tuple] = []
     sim_time = 0.0
     bar = progress(total=n, desc="grasp tests") if progress else None
-    while len(rows) < n:
+    for _ in range(1000 * n):
+        if len(rows) == n:
+            break
         offset = rng.uniform(-np.asarray(window), np.asarray(window))
         x_lo = max(-cfg.bowl_range, lo[0] - offset[0])
         x_hi = min(cfg.bowl_range, hi[0] - offset[0])
@@ -269,7 +312,7 @@ def collect_grasp_tests(
         if not (lo[1] <= tool[1] <= hi[1]):
             continue
         obs = cell.reset(tool_xyz=tool, bowl_xy=bowl)
-        if obs.hand is None:
+        if obs.hand is None or (accept is not None and not accept(obs.hand)):
             continue
         outcome = cell.grasp_test()
         sim_time += outcome.duration
@@ -278,5 +321,7 @@ def collect_grasp_tests(
             bar.update()
     if bar is not None:
         bar.close()
+    if len(rows) < n:
+        raise RuntimeError(f"found only {len(rows)} of {n} grasp poses in {1000 * n} draws")
     p, s, t, b, lift = (np.array(col) for col in zip(*rows, strict=True))
     return GraspTests(p, s.astype(bool), t, b, lift, sim_time)

@@ -2,8 +2,10 @@
 
 1. 189 real grasp tests over the hand camera's view train σ (2–30–1, Rprop 1000 epochs,
    LR §VI-B); ours: σ is the mean of five such nets from different initial weights, so that no
-   single net's thin strips of σ ≥ θ round isolated successes become goals; ``heldout`` fresh
-   tests measure its accuracy and the precision of σ ≥ θ.
+   single net's thin strips of σ ≥ θ round isolated successes become goals; then 150 more
+   tests where that σ ≥ 0.5 and a refit on all (``success.fit_checked``), because the SRC
+   grasps at the edge of σ ≥ θ, where uniform tests are thin; ``heldout`` fresh uniform tests
+   measure its accuracy and the precision of σ ≥ θ.
 2. NFQ on ``JacoGraspEnv`` with c(s') from σ (LR §VI-A): 300 alternating greedy / ε-greedy
    episodes, one update after each, then 1000 offline updates (LR §VI-C); episodes last at most
    10 s (100 steps; LR do not say). Ours: each update adds Riedmiller 2005's hint-to-goal
@@ -55,6 +57,7 @@ STREAMS = {
     "predictor weights": 5,  # initial weights of σ's nets
     "q weights": 6,  # initial weights of the Q-MLP
     "episodes": 7,  # the NFQ episodes' start poses and exploration
+    "checked tests": 8,  # grasp tests where the first fit of σ claims success
 }
 
 
@@ -62,7 +65,8 @@ STREAMS = {
 class SRCProtocol:
     """The protocol's sizes; LR §VI's where the paper gives them."""
 
-    predictor: success.SuccessConfig = success.SuccessConfig(ensemble=5)  # LR §VI-A,B; 5 nets
+    # LR §VI-A,B; ours: 5 nets, and 150 more tests where the first fit's σ ≥ 0.5
+    predictor: success.SuccessConfig = success.SuccessConfig(ensemble=5, checks=150)
     # LR §VI-C; ≤ 100 steps = 10 s per episode (ours: far starts can still reach a zone);
     # Riedmiller 2005's hint-to-goal with the last 50 goal states; each Q fitted from the
     # initial weights (ours: warm starts saturate the net)
@@ -126,10 +130,14 @@ def train_predictor(cell: JacoCell, seed: int, protocol: SRCProtocol) -> dict:
     rng = streams.rng("grasp tests")
     config = dataclasses.replace(protocol.predictor, seed=streams.int_seed("predictor weights"))
     h = protocol.heights
-    train = success.collect_grasp_tests(cell, config.samples, rng, heights=h, progress=_tqdm)
+    checked = streams.rng("checked tests")
+
+    def collect(n: int, accept) -> success.GraspTests:
+        draws = rng if accept is None else checked
+        return success.collect_grasp_tests(cell, n, draws, heights=h, progress=_tqdm, accept=accept)
+
+    predictor, train, history = success.fit_checked(config, collect)
     held = success.collect_grasp_tests(cell, config.heldout, rng, heights=h, progress=_tqdm)
-    predictor = success.SuccessPredictor(config)
-    history = predictor.fit(train.points, train.success)
     sigma = predictor(held.points)
     precision, recall = success.precision_recall(sigma, held.success, config.threshold)
     return {
@@ -399,7 +407,8 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     report.text(
         f"""
 {len(pred["train"])} real grasp tests (tool {p.heights[0]}–{p.heights[1]} m above the table,
-uniform offsets within ±15 × ±12 cm of the bowl) trained the predictor, the mean of
+uniform offsets within ±15 × ±12 cm of the bowl, {cfg.checks} of them kept only where a first
+fit's σ ≥ {cfg.check_level}) trained the predictor, the mean of
 {cfg.ensemble} 2–30–1 nets (Rprop, {cfg.epochs} epochs each); {len(pred["held"])} fresh tests
 measured it. NFQ ran {config.episodes} alternating greedy /
 ε-greedy episodes (ε = {config.epsilon}, ≤ {config.max_steps} steps of 100 ms) with one update
