@@ -22,6 +22,7 @@ CHAPTERS = {  # the chapters each section's figures belong to, in the README's o
     "wh": "04",
     "jaco-cell": "00",
     "lr-src": "05–06",
+    "lr-dqn": "06",
     "lr-combined": "07–08",
     "lr-probes": "07–08",
 }

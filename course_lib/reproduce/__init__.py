@@ -33,6 +33,10 @@ SECTIONS: dict[str, tuple[str, str]] = {
         "course_lib.reproduce.lr_src",
         "Chapters 05–06: success predictor and NFQ short-range controller (LR §VI)",
     ),
+    "lr-dqn": (
+        "course_lib.reproduce.lr_dqn",
+        "Chapter 06: NFQ against SB3's DQN, success against robot time (LR §VI-D)",
+    ),
     "lr-combined": (
         "course_lib.reproduce.lr_combined",
         "Chapters 07–08: LRC and the combined system (LR §VII–VIII)",

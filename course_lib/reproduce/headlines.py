@@ -100,6 +100,13 @@ HEADLINES: dict[str, tuple[Headline, ...]] = {
         Headline("fig5_failures_in_activation_area", "Fig. 5: failures in the activation area", 0),
         Headline("interaction_time_s", "robot time in training (s)", 35 * 60),
     ),
+    "lr-dqn": (
+        Headline("nfq_budget_transitions", "NFQ's budget (transitions of 100 ms)"),
+        Headline("success_rate/1x", "DQN success at NFQ's robot time"),
+        Headline("success_rate/3x", "DQN success at 3× NFQ's robot time"),
+        Headline("success_rate/10x", "DQN success at 10× NFQ's robot time"),
+        Headline("dqn_steps_per_cpu_s", "DQN transitions per CPU second"),
+    ),
     "lr-combined": (
         Headline("lrc_max_hand_distance", "LRC: worst hand-image distance after the move", 0.8006),
         Headline("lrc_fraction_below_0_9", "LRC: grid positions below 0.9", 1.0),
