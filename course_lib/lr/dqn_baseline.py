@@ -176,7 +176,7 @@ def _snapshots(budgets: Sequence[int], nets: dict, outcomes: dict, progress, at_
                 outcomes[self.num_timesteps] = dict(self.ended)
                 if at_budget is not None:
                     t, c = time.perf_counter(), time.process_time()
-                    at_budget(self.num_timesteps, nets[self.num_timesteps])
+                    at_budget(self.num_timesteps, nets[self.num_timesteps], dict(self.ended))
                     self.hook_s += (time.perf_counter() - t, time.process_time() - c)
             if progress is not None:
                 progress(1)
@@ -191,14 +191,15 @@ def train_dqn(
     seed: int,
     config: DQNConfig = DQNConfig(),
     progress: Callable[[int], Any] | None = None,
-    at_budget: Callable[[int, torch.nn.Module], Any] | None = None,
+    at_budget: Callable[[int, torch.nn.Module, dict], Any] | None = None,
 ) -> DQNRun:
     """One SB3 DQN run of ``max(budgets)`` transitions, its Q-network kept at each budget.
 
     SB3's defaults throughout (``MlpPolicy`` 64–64 ReLU, lr 1e-4, buffer 10⁶, learning from
     step 100, batch 32, γ 0.99, a gradient step every 4 transitions, target copy every 10⁴,
     ε 1 → 0.05) except ε's schedule length (:class:`DQNConfig`). ``progress(n)`` is called per
-    transition, ``at_budget(budget, q_net)`` when a budget is reached (training waits for it)."""
+    transition, ``at_budget(budget, q_net, training episodes by outcome)`` when a budget is
+    reached (training waits for it)."""
     from stable_baselines3 import DQN
 
     budgets = sorted({validate.count(b, "budgets", low=1) for b in budgets})

@@ -18,6 +18,7 @@ LR argue for NFQ by data efficiency: the SRC learned from about 35 min of robot 
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -28,7 +29,7 @@ import torch
 from tqdm import tqdm
 
 from course_lib.core import seeding, validate
-from course_lib.lr import dqn_baseline, short_range
+from course_lib.lr import dqn_baseline, short_range, success
 from course_lib.lr.cell import JacoCell, JacoConfig
 from course_lib.reproduce import lr_src, sweep
 from course_lib.reproduce.report import Report
@@ -57,6 +58,9 @@ class DQNProtocol:
     # ε's schedule in multiples of NFQ's budget: SB3's default 10 % of a run of NFQ's budget, so
     # that the run up to 1× is SB3's default run at NFQ's budget
     exploration: float = 0.1
+    # False: the committed σ (lr_predictor.npz, the cost Chapter 06's SRC learned on); True: σ
+    # trained as lr-src trains it at this seed (389 more grasp tests)
+    retrain_predictor: bool = False
     threads: int = 1
 
     def __post_init__(self) -> None:
@@ -92,9 +96,13 @@ def _figure(report: Report, figures: dict, nfq: dict | None) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    keys = list(figures["budget_transitions"])
-    minutes = [figures["robot_time_min"][k] for k in keys]
-    ax.plot(minutes, [figures["success_rate"][k] for k in keys], "o-", label="SB3 DQN")
+    points = figures["checkpoints"].values()
+    ax.plot(
+        [c["robot_time_min"] for c in points],
+        [c["success_rate"] for c in points],
+        "o-",
+        label="SB3 DQN",
+    )
     if nfq is not None:
         ax.plot(nfq["minutes"], nfq["success"], "s", c="k", label="NFQ SRC (lr-src sweep)")
     ax.set(
@@ -122,79 +130,89 @@ def _nfq_points(summary: dict | None) -> dict | None:
 
 
 def run(seed: int, report: Report, protocol: DQNProtocol = DQNProtocol()) -> dict:
-    """Train σ as lr-src does, one DQN run with its kept networks, their success; the figures."""
+    """σ, one DQN run, each kept network's success on lr-src's evaluation starts; the figures.
+    The results file is rewritten at every kept network, so a run cut short keeps those."""
     t0 = time.perf_counter()
     p = protocol
     budget = p.budget if p.budget is not None else nfq_budget()
     budgets = {_key(m): m * budget for m in p.multiples}
     cell = JacoCell(render_table=False)
-    torch.set_num_threads(p.src.threads)  # σ's fit depends on the count: lr-src's, for its σ
-    pred = lr_src.train_predictor(cell, seed, p.src)
-    predictor = pred["predictor"]
+    if p.retrain_predictor:
+        torch.set_num_threads(p.src.threads)  # σ's fit depends on the count: lr-src's
+        predictor = lr_src.train_predictor(cell, seed, p.src)["predictor"]
+    else:
+        predictor = success.load_predictor(short_range.PREDICTOR_PATH)
     gate = p.src.heights if p.src.gate_heights else None
-    t_pred = time.perf_counter()
-
     env, base, scaling = dqn_baseline.make_env(predictor, gate, p.src.nfq.max_steps)
     config = dqn_baseline.DQNConfig(round(p.exploration * budget), p.threads)
-    streams = seeding.Streams(seed, STREAMS)
     starts = final_starts(cell, seed, p.src)
-    evaluations: dict[int, short_range.Evaluation] = {}
-    seconds = {"evaluation": 0.0}
-
-    def evaluate(n: int, q_net) -> None:  # each kept network as soon as it is kept
-        t = time.perf_counter()
-        src = short_range.ShortRangeController(dqn_baseline.DQNQ(q_net, scaling), predictor, gate)
-        evaluations[n] = short_range.evaluate(cell, src, starts)
-        seconds["evaluation"] += time.perf_counter() - t
-        print(f"   {n} transitions: success {evaluations[n].rate:.4f}", file=sys.stderr)
-
-    with _tqdm(total=max(budgets.values()), desc="DQN transitions") as bar:
-        result = dqn_baseline.train_dqn(
-            env, list(budgets.values()), streams.int_seed("dqn"), config, bar.update, evaluate
-        )
-    t_end = time.perf_counter()
-    evaluations = {k: evaluations[n] for k, n in budgets.items()}
-
-    total = max(budgets.values())
     figures = {
         "seed": seed,
         "nfq_budget_transitions": budget,
         "budget_transitions": budgets,
-        "robot_time_min": {k: round(result.robot_time_s(n) / 60, 2) for k, n in budgets.items()},
-        "success_rate": {k: round(e.rate, 4) for k, e in evaluations.items()},
-        "outcomes": {
-            k: {o: sum(r.outcome == o for r in e.runs) for o in short_range.OUTCOMES}
-            for k, e in evaluations.items()
-        },
-        "mean_steps": {
-            k: None if np.isnan(e.mean_steps) else round(e.mean_steps, 2)
-            for k, e in evaluations.items()
-        },
-        "training_episodes": {k: result.outcomes[n] for k, n in budgets.items()},
+        "predictor": "lr-src at this seed" if p.retrain_predictor else "committed",
         "eval_starts": len(starts),
         "eval_object_positions": len(p.src.final_bowls),
-        "predictor_heldout_accuracy": round(pred["accuracy"], 4),
-        "hyperparameters": result.hyperparameters,
+        "exploration_steps": config.exploration_steps,
+        "max_steps": p.src.nfq.max_steps,
         "stable_baselines3": stable_baselines3.__version__,
-        "dqn_transitions": total,
-        "dqn_steps_per_s": round(total / result.wall_s, 1),
-        "dqn_steps_per_cpu_s": round(total / result.cpu_s, 1),
-        "dqn_wall_s": round(result.wall_s, 1),
-        "dqn_cpu_s": round(result.cpu_s, 1),
-        "predictor_seconds": round(t_pred - t0, 1),
-        "dqn_seconds": round(t_end - t_pred - seconds["evaluation"], 1),
-        "evaluation_seconds": round(seconds["evaluation"], 1),
+        "processor": sweep.processor(),
+        "complete": False,
+        "checkpoints": {},
+        "success_rate": {},
     }
+    key = {n: k for k, n in budgets.items()}
+    spent = {"wall": 0.0, "cpu": 0.0}  # in evaluation
+    t1, c1 = time.perf_counter(), time.process_time()
+
+    def evaluate(n: int, q_net, episodes: dict) -> None:  # each kept network at once
+        t, c = time.perf_counter(), time.process_time()
+        src = short_range.ShortRangeController(dqn_baseline.DQNQ(q_net, scaling), predictor, gate)
+        ev = short_range.evaluate(cell, src, starts)
+        spent["wall"] += time.perf_counter() - t
+        spent["cpu"] += time.process_time() - c
+        figures["success_rate"][key[n]] = round(ev.rate, 4)
+        figures["checkpoints"][key[n]] = {
+            "transitions": n,
+            "robot_time_min": round(n * cell.config.control_period / 60, 2),
+            "success_rate": round(ev.rate, 4),
+            "outcomes": {o: sum(r.outcome == o for r in ev.runs) for o in short_range.OUTCOMES},
+            "mean_steps": None if np.isnan(ev.mean_steps) else round(ev.mean_steps, 2),
+            "training_episodes": episodes,
+            "train_wall_s": round(time.perf_counter() - t1 - spent["wall"], 1),
+            "train_cpu_s": round(time.process_time() - c1 - spent["cpu"], 1),
+            "evaluation_cpu_s": round(time.process_time() - c, 1),
+        }
+        _save(report, figures)
+        print(f"   {n} transitions: success {ev.rate:.4f}", file=sys.stderr)
+
+    with _tqdm(total=max(budgets.values()), desc="DQN transitions") as bar:
+        result = dqn_baseline.train_dqn(
+            env, list(budgets.values()), seeding.Streams(seed, STREAMS).int_seed("dqn"), config,
+            bar.update, evaluate,
+        )  # fmt: skip
+    total = max(budgets.values())
+    figures.update(
+        complete=True,
+        hyperparameters=result.hyperparameters,
+        dqn_transitions=total,
+        dqn_steps_per_s=round(total / result.wall_s, 1),
+        dqn_steps_per_cpu_s=round(total / result.cpu_s, 1),
+        dqn_wall_s=round(result.wall_s, 1),
+        dqn_cpu_s=round(result.cpu_s, 1),
+        evaluation_cpu_s=round(spent["cpu"], 1),
+    )
+    _save(report, figures)
     report.text(
         f"""
 SB3 {stable_baselines3.__version__} DQN at its defaults (ε annealed over
-{config.exploration_steps} transitions, {p.exploration:g} of NFQ's budget) on JacoGraspEnv with
-lr-src's σ at seed {seed} (held-out accuracy {figures["predictor_heldout_accuracy"]}), height
-gate {gate} m, ≤ {p.src.nfq.max_steps} steps per episode. NFQ's budget: {budget} transitions
-({budget * result.control_period / 60:.1f} min of robot time at 100 ms). One run of {total}
-transitions ({result.wall_s:.0f} s wall, {result.cpu_s:.0f} s CPU,
-{figures["dqn_steps_per_cpu_s"]} transitions per CPU second); each kept Q-network evaluated
-greedily from lr-src's {len(starts)} evaluation starts at this seed, grasping at σ ≥ θ.
+{config.exploration_steps} transitions, {p.exploration:g} of NFQ's budget) on JacoGraspEnv,
+σ {figures["predictor"]}, height gate {gate} m, ≤ {p.src.nfq.max_steps} steps per episode.
+NFQ's budget: {budget} transitions ({budget * result.control_period / 60:.1f} min of robot time
+at 100 ms). One run of {total} transitions ({result.wall_s:.0f} s wall, {result.cpu_s:.0f} s
+CPU, {figures["dqn_steps_per_cpu_s"]} transitions per CPU second); each kept Q-network
+evaluated greedily from lr-src's {len(starts)} evaluation starts at seed {seed}, grasping at
+σ ≥ θ. Total {time.perf_counter() - t0:.0f} s.
 """
     )
     report.table(
@@ -202,12 +220,12 @@ greedily from lr-src's {len(starts)} evaluation starts at this seed, grasping at
         [
             (
                 k,
-                n,
-                figures["robot_time_min"][k],
-                figures["success_rate"][k],
-                ", ".join(f"{o} {c}" for o, c in sorted(figures["training_episodes"][k].items())),
+                c["transitions"],
+                c["robot_time_min"],
+                c["success_rate"],
+                ", ".join(f"{o} {m}" for o, m in sorted(c["training_episodes"].items())),
             )
-            for k, n in budgets.items()
+            for k, c in figures["checkpoints"].items()
         ],
         caption="DQN's success at multiples of NFQ's robot time",
     )
@@ -215,3 +233,10 @@ greedily from lr-src's {len(starts)} evaluation starts at this seed, grasping at
     cell.close()
     env.close()
     return figures
+
+
+RESULTS = "lr_dqn_results.json"  # one seed's figures, in the report's artifacts
+
+
+def _save(report: Report, figures: dict) -> None:
+    report.artifact(RESULTS).write_text(json.dumps(figures, indent=1) + "\n")

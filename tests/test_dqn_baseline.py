@@ -1,0 +1,123 @@
+"""SB3's DQN as NFQ's peer (course_lib.lr.dqn_baseline, reproduce lr-dqn): the wiring to the SRC
+task, the budget bookkeeping of one run, and the SRC-style success evaluation."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from course_lib.lr import dqn_baseline, short_range, success
+from course_lib.lr.env import direction_to_action
+from course_lib.reproduce import lr_dqn
+
+torch.set_num_threads(1)
+HEIGHTS = (0.08, 0.12)
+
+
+@pytest.fixture(scope="module")
+def predictor():
+    return success.load_predictor(short_range.PREDICTOR_PATH)
+
+
+@pytest.fixture(scope="module")
+def task(predictor):
+    env, base, scaling = dqn_baseline.make_env(predictor, HEIGHTS, max_steps=100)
+    yield env, base, scaling
+    env.close()
+
+
+class NoGoal(success.SuccessPredictor):
+    """σ ≡ 0: no state is a goal, so an episode ends only by losing the bowl or by its limit."""
+
+    def __call__(self, points):
+        return 0.0 if np.ndim(points) == 1 else np.zeros(len(points))
+
+
+class CountSteps(gym.Wrapper):
+    """Counts the transitions the learner takes (the robot time it uses)."""
+
+    steps = 0
+
+    def step(self, action):
+        self.steps += 1
+        return self.env.step(action)
+
+
+def test_losing_the_bowl_bootstraps_from_the_last_state_in_view():
+    """LR §VI-A's virtual self-transition: SB3 must see a timeout, not a terminal state."""
+    env = dqn_baseline.make_env(NoGoal())[0]
+    vec = DummyVecEnv([lambda: env])
+    start = {"tool_xyz": (-0.08, 0.0, 0.1), "bowl_xy": (-0.15, 0.0)}
+    state = vec.env_method("reset", options=start)[0][0]
+    away = direction_to_action((1, 0, 0))
+    for _ in range(40):
+        new, _, done, infos = vec.step(np.array([away]))
+        if done[0]:
+            break
+        state = new[0]
+    info = infos[0]
+    assert done[0] and info["outcome"] == "lost" and info["TimeLimit.truncated"]
+    np.testing.assert_array_equal(info["terminal_observation"], state)
+    env.close()
+
+
+def test_state_scaling_is_nfq_s(task):
+    _, base, scaling = task
+    low, high = short_range.state_bounds(base.cell)
+    np.testing.assert_allclose(scaling(low), -1.0, atol=1e-6)
+    np.testing.assert_allclose(scaling(high), 1.0, atol=1e-6)
+    far = base.observation_space.high + 1.0  # clipped as the environment clips
+    np.testing.assert_allclose(scaling(far), scaling(base.observation_space.high))
+    assert task[0].observation_space.contains(scaling(base.observation_space.sample()))
+
+
+def test_one_run_keeps_each_budget_and_evaluates_like_the_src(task, predictor):
+    env, base, scaling = task
+    counted = CountSteps(env)
+    seen = {}
+    run = dqn_baseline.train_dqn(
+        counted, [152, 60], seed=3, at_budget=lambda n, net, ep: seen.update({n: counted.steps})
+    )
+    assert run.budgets == [60, 152] and sorted(run.q_nets) == [60, 152]
+    assert seen == {60: 60, 152: 152} and counted.steps == 152  # kept at exactly n transitions
+    assert run.robot_time_s(152) == pytest.approx(15.2)
+    assert run.hyperparameters["exploration_steps"] == 15
+    assert sum(run.outcomes[60].values()) <= sum(run.outcomes[152].values())
+    # learning starts at transition 100 (SB3's default): the copy at 60 is the initial network
+    w60, w150 = (torch.cat([p.flatten() for p in run.q_nets[n].parameters()]) for n in (60, 152))
+    assert not torch.equal(w60, w150)
+
+    src = dqn_baseline.controller(run, 152, scaling, predictor, HEIGHTS)
+    obs = base.cell.reset(tool_xyz=(0.0, 0.0, 0.1), bowl_xy=(0.0, 0.0))
+    with torch.no_grad():
+        q = run.q_nets[152](torch.as_tensor(scaling(obs.src_state())[None]))[0].numpy()
+    assert src.action_index(obs) == int(np.argmax(q))  # greedy on DQN's Q: argmax of reward
+    starts = [((0.0, 0.0, 0.1), (0.0, 0.0)), ((0.05, 0.02, 0.1), (0.05, 0.0))]
+    ev = short_range.evaluate(base.cell, src, starts)
+    assert len(ev.runs) == 2 and {r.outcome for r in ev.runs} <= set(short_range.OUTCOMES)
+    assert ev.rate == sum(r.outcome == "grasped" for r in ev.runs) / 2
+    with pytest.raises(ValueError, match="budget"):
+        dqn_baseline.controller(run, 100, scaling, predictor, HEIGHTS)
+
+
+def test_nfq_budget_is_the_median_robot_time_over_nfq_s_seeds():
+    summary = {"lr-src": {"figures": {"interaction_time_s": {"median": 981.05}}}}
+    assert lr_dqn.nfq_budget(summary) in (9810, 9811)
+    summary["lr-src"]["figures"]["interaction_time_s"]["median"] = 1200.0
+    assert lr_dqn.nfq_budget(summary) == 12000
+
+
+def test_bad_input_names_the_argument(task):
+    with pytest.raises(ValueError, match="exploration_steps"):
+        dqn_baseline.DQNConfig(exploration_steps=0)
+    with pytest.raises(ValueError, match="budgets"):
+        dqn_baseline.train_dqn(task[0], [], seed=0)
+    with pytest.raises(ValueError, match="exploration_steps"):
+        dqn_baseline.train_dqn(task[0], [10], seed=0, config=dqn_baseline.DQNConfig(20))
+    with pytest.raises(ValueError, match="multiples"):
+        lr_dqn.DQNProtocol(multiples=(3, 1))
+    with pytest.raises(ValueError, match="budget"):
+        lr_dqn.DQNProtocol(budget=0)
+    with pytest.raises(ValueError, match="high"):
+        dqn_baseline.StateScaling(np.ones(2), np.ones(2), np.zeros(2), np.ones(2))
