@@ -121,3 +121,27 @@ def test_bad_input_names_the_argument(task):
         lr_dqn.DQNProtocol(budget=0)
     with pytest.raises(ValueError, match="high"):
         dqn_baseline.StateScaling(np.ones(2), np.ones(2), np.zeros(2), np.ones(2))
+
+
+def test_summary_lists_budgets_a_seed_did_not_reach():
+    def seed(k, reached):
+        rates = {"1x": 0.5 + 0.1 * k, "3x": 0.7}
+        return {
+            "seed": k,
+            "processor": "cpu",
+            "nfq_budget_transitions": 100,
+            "budget_transitions": {"1x": 100, "3x": 300},
+            "success_rate": {b: rates[b] for b in reached},
+        }
+
+    s = lr_dqn.summarise([seed(0, ["1x", "3x"]), seed(1, ["1x"])], "cmd")
+    assert s["budgets"]["3x"] == {"transitions": 300, "robot_time_min": 0.5}
+    assert s["success_rate"]["1x"]["values"] == {"0": 0.5, "1": 0.6}
+    assert s["success_rate"]["1x"]["median"] == pytest.approx(0.55)
+    assert s["success_rate"]["3x"]["values"] == {"0": 0.7, "1": None}
+    assert s["success_rate"]["3x"]["n"] == 1 and s["not_reached"] == {"1x": [], "3x": ["1"]}
+    other = {**seed(2, ["1x"]), "budget_transitions": {"1x": 50}}
+    with pytest.raises(ValueError, match="results"):
+        lr_dqn.summarise([seed(0, ["1x"]), other], "cmd")
+    with pytest.raises(ValueError, match="results"):
+        lr_dqn.summarise([], "cmd")

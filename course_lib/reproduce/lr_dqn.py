@@ -14,6 +14,10 @@ LR argue for NFQ by data efficiency: the SRC learned from about 35 min of robot 
 4. each kept network evaluated like the SRC's success figure, on the very starts ``lr-src``
    draws at this seed (seven bowl positions × 15 starts in the activation area, its "final
    starts" stream), each run ending in a real grasp test.
+
+Over seeds: ``reproduce lr-dqn --seed K --out DIR_K`` per seed (one process each), then
+:func:`write_summary` of the folders → ``course_lib/data/lr_dqn_summary.json``, which Chapter 06
+loads beside the ``lr-src`` sweep's NFQ figures.
 """
 
 from __future__ import annotations
@@ -21,14 +25,16 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import stable_baselines3
 import torch
 from tqdm import tqdm
 
-from course_lib.core import seeding, validate
+from course_lib.core import paths, seeding, validate
 from course_lib.lr import dqn_baseline, short_range, success
 from course_lib.lr.cell import JacoCell, JacoConfig
 from course_lib.reproduce import lr_src, sweep
@@ -240,3 +246,49 @@ RESULTS = "lr_dqn_results.json"  # one seed's figures, in the report's artifacts
 
 def _save(report: Report, figures: dict) -> None:
     report.artifact(RESULTS).write_text(json.dumps(figures, indent=1) + "\n")
+
+
+# ---------------------------------------------------------------- the committed summary
+
+SUMMARY = paths.DATA / "lr_dqn_summary.json"
+
+
+def summarise(results: Sequence[dict], command: str) -> dict:
+    """Per-seed results files (``lr_dqn_results.json``) → success per budget over the seeds
+    (per seed, median, min, max); a budget a run did not reach is listed, never filled in."""
+    if not results:
+        raise ValueError("results: at least one seed's results are needed")
+    budgets = results[0]["budget_transitions"]
+    if any(r["budget_transitions"] != budgets for r in results):
+        raise ValueError("results: the seeds were run with different budgets")
+    seeds = {str(r["seed"]): r for r in results}
+    period = JacoConfig().control_period
+    return {
+        "command": command,
+        "processor": results[0]["processor"],
+        "nfq_budget_transitions": results[0]["nfq_budget_transitions"],
+        "budgets": {
+            k: {"transitions": n, "robot_time_min": round(n * period / 60, 2)}
+            for k, n in budgets.items()
+        },
+        "success_rate": {
+            k: sweep.summarise({s: r["success_rate"].get(k) for s, r in seeds.items()})
+            for k in budgets
+        },
+        "not_reached": {
+            k: [s for s, r in seeds.items() if k not in r["success_rate"]] for k in budgets
+        },
+        "seeds": seeds,
+    }
+
+
+def write_summary(folders: Sequence[str | Path], command: str, path: Path = SUMMARY) -> Path:
+    """:func:`summarise` the seeds' report folders (``--out`` of each ``reproduce lr-dqn``)."""
+    results = [json.loads((Path(f) / "artifacts" / RESULTS).read_text()) for f in folders]
+    path.write_text(json.dumps(summarise(results, command), indent=1) + "\n")
+    return path
+
+
+def load_summary(path: Path = SUMMARY) -> dict:
+    """The committed comparison over seeds (written by :func:`write_summary`)."""
+    return json.loads(Path(path).read_text())
