@@ -184,7 +184,7 @@ def test_jaco_recording_follows_the_run_and_leaves_the_physics_unchanged(hand_ce
 def test_a_clip_needs_no_display():
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "MPLBACKEND")}
     code = (
-        "import matplotlib, matplotlib.pyplot as plt; from course_lib import animation as A; "
+        "import matplotlib, matplotlib.pyplot as plt; from course_lib.sim import animation as A; "
         "fig, ax = plt.subplots(); line, = ax.plot([0, 1]); "
         "c = A.animate(fig, lambda k: line.set_ydata([k, 1]), 3); "
         "print(matplotlib.get_backend().lower(), len(c.frames))"

@@ -384,7 +384,7 @@ def test_step_refuses_bools_and_a_cost_without_a_goal_flag(env):
 def _loaders():
     from course_lib.core import nfq
     from course_lib.lr import long_range, success
-    from course_lib.lr.cell import GraspMap
+    from course_lib.lr.grasp_map import GraspMap
 
     return {
         "success predictor": success.load_predictor,

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from course_lib.core import parallel
-from course_lib.lr.cell import grasp_map
+from course_lib.lr.grasp_map import grasp_map
 
 
 def _square(v: int) -> int:
@@ -64,7 +64,8 @@ def test_parallel_src_evaluation_equals_the_serial_one(hand_cell):
 
     q = nfq.load_policy(paths.DATA / "lr_src_policy.npz")
     predictor = success.load_predictor(paths.DATA / "lr_predictor.npz")
-    controller = short_range.ShortRangeController(q, predictor, lr_src.SRCProtocol().heights)
+    assert predictor.heights == lr_src.SRCProtocol().heights  # stored with σ
+    controller = short_range.ShortRangeController(q, predictor)
     starts = [
         ((-0.03, 0.02, 0.1), (0.0, 0.0)),
         ((0.06, -0.04, 0.1), (0.05, 0.0)),

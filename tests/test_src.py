@@ -65,8 +65,11 @@ def test_sigma_counts_only_at_the_heights_it_was_tested_at(hand_cell):
     q = nfq.QFunction(nfq.directions_3d(), *short_range.state_bounds(hand_cell))
     obs = hand_cell.reset(tool_xyz=(-0.075, 0.0, 0.10), bowl_xy=(0.0, 0.0))
     sigma = ZonePredictor(obs.hand, 0.05)
-    assert short_range.ShortRangeController(q, sigma).should_grasp(obs) is True
-    assert short_range.ShortRangeController(q, sigma, (0.08, 0.12)).should_grasp(obs) is True
-    assert short_range.ShortRangeController(q, sigma, (0.12, 0.16)).should_grasp(obs) is False
+    controller = short_range.ShortRangeController(q, sigma)
+    assert controller.should_grasp(obs) is True
+    sigma.heights = (0.08, 0.12)
+    assert controller.should_grasp(obs) is True
+    sigma.heights = (0.12, 0.16)
+    assert controller.should_grasp(obs) is False
     with pytest.raises(ValueError, match="heights"):
-        short_range.ShortRangeController(q, sigma, (0.16, 0.12))
+        sigma.heights = (0.16, 0.12)

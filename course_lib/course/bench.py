@@ -17,7 +17,7 @@ import torch
 
 BENCHES: list[str] = [
     "course_lib.wh.experiment:bench",
-    "course_lib.lr.cell:bench",
+    "course_lib.lr.cell_bench:bench",
     "course_lib.core.nfq:bench",
     "course_lib.course.bench:nfq_fit_peak",
 ]

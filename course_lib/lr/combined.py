@@ -34,7 +34,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from course_lib.core import validate
-from course_lib.lr.long_range import LongRangeController, hand_distance
+from course_lib.lr.activation import ACTIVATION, in_activation_area
+from course_lib.lr.long_range import LongRangeController
 
 SRC = "src"
 LRC = "lrc"
@@ -45,7 +46,7 @@ HOLD = "hold"
 class CombinedConfig:
     """Hand-over rules of the combined system."""
 
-    activation: float = 0.9  # SRC activation area max_i |ι_i^H| ≤ 0.9 (LR §IV-A)
+    activation: float = ACTIVATION  # SRC activation area max_i |ι_i^H| ≤ 0.9 (LR §IV-A)
     max_time: float = 20.0  # s: an attempt that has not grasped by then is a failure
     lost_timeout: float = 1.0  # s out of sight of both cameras before the attempt is abandoned
     settle_first: bool = True  # the SRC starts where the LRC's move ends (LR §VII; run_attempt)
@@ -62,12 +63,9 @@ class CombinedConfig:
             )
 
 
-def in_activation_area(hand: np.ndarray | None, activation: float = 0.9) -> bool:
-    """The SRC may act: the object is seen by the hand camera with max_i |ι_i^H| ≤ 0.9."""
-    return hand_distance(hand) <= activation
-
-
-def choose_mode(hand: np.ndarray | None, table: np.ndarray | None, activation: float = 0.9) -> str:
+def choose_mode(
+    hand: np.ndarray | None, table: np.ndarray | None, activation: float = ACTIVATION
+) -> str:
     """Which controller acts this frame: "src" in the activation area, else "lrc" if the table
     camera sees the object, else "hold" (sensor fault: stand still)."""
     if in_activation_area(hand, activation):

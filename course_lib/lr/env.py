@@ -25,7 +25,9 @@ import numpy as np
 from gymnasium import spaces
 
 from course_lib.core import validate
+from course_lib.lr.activation import ACTIVATION, in_activation_area
 from course_lib.lr.cell import JacoCell, JacoConfig, Observation
+from course_lib.lr.success import STEP_COST, THETA, SuccessPredictor, check_heights, is_goal
 
 N_ACTIONS = 27
 STAY = 13
@@ -47,11 +49,6 @@ def direction_to_action(direction) -> int:
     return int(9 * a[0] + 3 * a[1] + a[2])
 
 
-def in_activation_area(hand: np.ndarray | None, limit: float = 0.9) -> bool:
-    """True if the bowl is seen with −limit ≤ ι_i^H ≤ limit on both axes (LR §IV-A)."""
-    return hand is not None and bool(np.all(np.abs(np.asarray(hand)) <= limit))
-
-
 def _never(point: np.ndarray) -> float:
     return 0.0
 
@@ -61,13 +58,13 @@ class PredictorCost:
     """LR §VI-A: c(s') = 0 (goal) if σ(ι_x^H, ι_y^H) ≥ θ, else 0.01.
 
     ``heights`` (ours, None in LR): the goal also needs the tool height τ_z within these
-    bounds (m), the heights σ's grasp tests were made at — the image point alone does not say
-    where on the rim the hand is once it is higher or lower (the hand camera is skewed).
+    bounds (m), the heights σ's grasp tests were made at (:func:`course_lib.lr.success.is_goal`,
+    the one owner of this decision; :meth:`of` takes all three from a predictor).
     """
 
     success: Callable[[np.ndarray], float] = _never  # σ: hand point (ι_x^H, ι_y^H) → [0, 1]
-    threshold: float = 0.95  # θ (LR §VI-A)
-    step_cost: float = 0.01  # cost of a step outside the goal (LR §VI-A)
+    threshold: float = THETA  # θ (LR §VI-A)
+    step_cost: float = STEP_COST  # cost of a step outside the goal (LR §VI-A)
     heights: tuple[float, float] | None = None  # m: τ_z range where σ's verdict counts (ours)
 
     def __post_init__(self):
@@ -76,24 +73,16 @@ class PredictorCost:
         validate.positive(self.step_cost, "step_cost")
         check_heights(self.heights)
 
+    @classmethod
+    def of(cls, predictor: SuccessPredictor) -> PredictorCost:
+        """The cost a trained predictor defines: its σ, θ, step cost and height range."""
+        cfg = predictor.config
+        return cls(predictor, cfg.threshold, cfg.step_cost, predictor.heights)
+
     def __call__(self, obs: Observation) -> tuple[float, bool]:
-        goal = float(self.success(np.asarray(obs.hand))) >= self.threshold
-        goal = goal and within_heights(obs.tool, self.heights)
+        sigma = float(self.success(np.asarray(obs.hand)))
+        goal = is_goal(sigma, obs.tool, self.threshold, self.heights)
         return (0.0 if goal else self.step_cost), goal
-
-
-def check_heights(heights: tuple[float, float] | None) -> None:
-    """ValueError unless ``heights`` is None or (low, high) with 0 < low < high (m), finite."""
-    if heights is None:
-        return
-    low, high = validate.reals(heights, "heights", 2, low=0.0, open_low=True)
-    if not low < high:
-        raise ValueError(f"heights must be None or (low, high) with 0 < low < high, got {heights}")
-
-
-def within_heights(tool: np.ndarray, heights: tuple[float, float] | None) -> bool:
-    """True if no height range is set or the tool height τ_z lies within it."""
-    return heights is None or bool(heights[0] <= tool[2] <= heights[1])
 
 
 class JacoGraspEnv(gym.Env):
@@ -106,7 +95,7 @@ class JacoGraspEnv(gym.Env):
         cost: Callable[[Observation], tuple[float, bool]] | None = None,
         config: JacoConfig | None = None,
         max_steps: int = 50,
-        activation: float = 0.9,
+        activation: float = ACTIVATION,
         render_mode: str | None = None,
     ):
         if cost is not None:
@@ -196,7 +185,7 @@ class JacoGraspEnv(gym.Env):
 
     def cost_of_failure(self) -> float:
         """The cost charged for the step into failure: the cost's step cost (LR charge no extra)."""
-        return float(getattr(self.cost, "step_cost", 0.01))
+        return float(getattr(self.cost, "step_cost", STEP_COST))
 
     def render(self):
         if self.render_mode == "rgb_array":

@@ -30,6 +30,8 @@ import numpy as np
 import torch
 
 from course_lib.core import artifacts, nets, validate
+from course_lib.core.bisection import bisect
+from course_lib.lr.activation import ACTIVATION, hand_distance
 
 
 @dataclass(frozen=True)
@@ -276,17 +278,10 @@ def worst_direction(J: np.ndarray) -> tuple[np.ndarray, float]:
     return d, float(s[-1] / s[0])
 
 
-def hand_distance(hand: np.ndarray | None) -> float:
-    """max_i |ι_i^H| (LR §VII); ``inf`` when the hand camera does not see the object."""
-    if hand is None:
-        return float("inf")
-    return float(np.max(np.abs(np.asarray(hand, dtype=float))))
-
-
 def activation_extent(
     cell: Any,
     height: float = 0.10,
-    limit: float = 0.9,
+    limit: float = ACTIVATION,
     reach: tuple[float, float] = (0.15, 0.10),
     tol: float = 0.001,
 ) -> dict[str, float]:
@@ -314,11 +309,7 @@ def activation_extent(
         if inside(r * u):
             out[name] = r
             continue
-        lo, hi = 0.0, r
-        while hi - lo > tol:
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if inside(mid * u) else (lo, mid)
-        out[name] = 0.5 * (lo + hi)
+        out[name] = bisect(lambda d, u=u: inside(d * u), 0.0, r, tol=tol)
     return out
 
 

@@ -22,12 +22,12 @@ from typing import Any
 import numpy as np
 
 from course_lib.core import nfq, paths, validate
-from course_lib.lr.env import JacoGraspEnv, PredictorCost, check_heights, within_heights
+from course_lib.lr.activation import ACTIVATION, in_activation_area
+from course_lib.lr.env import JacoGraspEnv, PredictorCost
 from course_lib.lr.success import SuccessPredictor, load_predictor
 
 POLICY_PATH = paths.DATA / "lr_src_policy.npz"
 PREDICTOR_PATH = paths.DATA / "lr_predictor.npz"
-ACTIVATION = 0.9  # LR §IV-A: the SRC acts while |ι_i^H| ≤ 0.9
 OUTCOMES = ("grasped", "dropped", "lost", "timeout")  # how an SRC run can end
 
 
@@ -49,20 +49,16 @@ def state_bounds(cell: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 class ShortRangeController:
-    """A learned SRC: greedy actions of a Q-function, σ ≥ θ as the grasp signal.
+    """A learned SRC: greedy actions of a Q-function; the predictor decides when to grasp
+    (σ ≥ θ at the heights where σ's verdict counts, :meth:`SuccessPredictor.grasp_now`)."""
 
-    ``heights`` (m, ours): σ's verdict counts only with the tool height within this range, the
-    heights of its grasp tests (:class:`~course_lib.lr.env.PredictorCost`); None: always.
-    """
+    def __init__(self, q: nfq.GreedyQ, predictor: SuccessPredictor):
+        self.q, self.predictor = q, predictor
 
-    def __init__(
-        self,
-        q: nfq.GreedyQ,
-        predictor: SuccessPredictor,
-        heights: tuple[float, float] | None = None,
-    ):
-        check_heights(heights)
-        self.q, self.predictor, self.heights = q, predictor, heights
+    @property
+    def heights(self) -> tuple[float, float] | None:
+        """The predictor's τ_z range (m) where σ's verdict counts, or None."""
+        return self.predictor.heights
 
     def action_index(self, observation: Any) -> int:
         """argmin_b Q(s, b) (LR §V) on s = ``observation.src_state()``; ValueError if the bowl
@@ -75,9 +71,7 @@ class ShortRangeController:
 
     def should_grasp(self, observation: Any) -> bool:
         """σ(ι_x^H, ι_y^H) ≥ θ: the predictor says closing the fingers now would succeed."""
-        if observation.hand is None or not within_heights(observation.tool, self.heights):
-            return False
-        return bool(self.predictor.predicts_success(observation.hand))
+        return self.predictor.grasp_now(observation)
 
     def sigma(self, observation: Any) -> float | None:
         """σ(ι^H) of the observation, None when the hand camera does not see the bowl."""
@@ -91,11 +85,8 @@ def load_src(
 ) -> ShortRangeController:
     """The committed SRC (written by ``python -m course_lib reproduce lr-src``); the height
     range of σ's verdict is the one stored with the predictor (``metadata["heights"]``)."""
-    sigma = load_predictor(predictor)
-    heights = sigma.metadata.get("heights")
-    return ShortRangeController(
-        nfq.load_policy(policy), sigma, None if heights is None else tuple(heights)
-    )
+    sigma = load_predictor(predictor)  # first: a swapped pair names the predictor file
+    return ShortRangeController(nfq.load_policy(policy), sigma)
 
 
 # ---------------------------------------------------------------- running the SRC in the cell
@@ -152,15 +143,12 @@ def train_src(
     config: nfq.NFQConfig,
     seed: int = 0,
     progress: Callable | None = None,
-    heights: tuple[float, float] | None = None,
 ) -> tuple[nfq.TrainingResult, Any]:
     """LR §VI-C: NFQ on ``JacoGraspEnv`` with the predictor's cost (σ ≥ θ: goal at cost 0,
-    else 0.01; the bowl leaving the view: LR's virtual self-transition; with ``heights``, σ's
-    verdict counts only within that τ_z range). Returns the training result and the environment
-    (whose cell can evaluate the policies)."""
-    cfg = predictor.config
-    cost = PredictorCost(predictor, cfg.threshold, cfg.step_cost, heights)
-    env = JacoGraspEnv(cost=cost, max_steps=config.max_steps)
+    else 0.01; the bowl leaving the view: LR's virtual self-transition; with the predictor's
+    ``heights``, σ's verdict counts only within that τ_z range). Returns the training result
+    and the environment (whose cell can evaluate the policies)."""
+    env = JacoGraspEnv(cost=PredictorCost.of(predictor), max_steps=config.max_steps)
     low, high = state_bounds(env.cell)
     learner = nfq.NFQ(nfq.directions_3d(), low, high, config)
     return nfq.train(env, learner, seed=seed, progress=progress), env
@@ -177,13 +165,11 @@ def start_poses(
     image shows the bowl inside the activation area |ι_i^H| ≤ ``activation`` (LR §IV-A)."""
     n = validate.count(n, "n", low=1)
     validate.real(activation, "activation", low=0.0, high=1.0, open_low=True)
-    cfg = cell.config
-    lo, hi = cfg.area_low, cfg.area_high
     poses: list[np.ndarray] = []
     for _ in range(200 * n):
-        tool = np.array([*rng.uniform(lo[:2], hi[:2]), cfg.start_height])
+        tool = cell.config.random_start(rng)
         obs = cell.reset(tool_xyz=tool, bowl_xy=bowl_xy)
-        if obs.hand is not None and np.abs(obs.hand).max() <= activation:
+        if in_activation_area(obs.hand, activation):
             poses.append(tool)
             if len(poses) == n:
                 return poses

@@ -7,7 +7,10 @@ learning: a 2–30–1 sigmoid MLP trained on 189 (hand-image point, success) pa
 
     c(s') = 0 if σ(ι_x^H, ι_y^H) ≥ θ, else 0.01,
 
-and σ ≥ θ is also the signal to close the fingers when the controller runs.
+and σ ≥ θ is also the signal to close the fingers when the controller runs. The predictor is the
+one owner of that decision: θ, the height range where σ's verdict counts (ours), and
+:meth:`SuccessPredictor.grasp_now` ("close the fingers now?") live here, and the SRC's goal
+(:class:`~course_lib.lr.env.PredictorCost`) and its grasp signal ask :func:`is_goal`.
 """
 
 from __future__ import annotations
@@ -23,6 +26,9 @@ import numpy as np
 from course_lib.core import artifacts, validate
 from course_lib.core.nets import RpropConfig, mlp, predict, train_rprop
 
+THETA = 0.95  # θ (LR §VI-A): σ ≥ θ counts as success
+STEP_COST = 0.01  # LR §VI-A: cost of a state below θ
+
 
 @dataclass(frozen=True)
 class SuccessConfig:
@@ -30,8 +36,8 @@ class SuccessConfig:
 
     hidden: int = 30  # LR §VI-B: one hidden layer of 30 sigmoid units
     epochs: int = 1000  # LR §VI-B: 1000 Rprop epochs
-    threshold: float = 0.95  # θ (LR §VI-A): σ ≥ θ counts as success
-    step_cost: float = 0.01  # LR §VI-A: cost of a state below the threshold
+    threshold: float = THETA  # θ (LR §VI-A): σ ≥ θ counts as success
+    step_cost: float = STEP_COST  # LR §VI-A: cost of a state below the threshold
     ensemble: int = 1  # nets averaged into σ (LR: one); > 1 lowers σ where the nets disagree
     samples: int = 189  # LR §VI-B: grasp tests the predictor is trained on
     heldout: int = 200  # fresh grasp tests the held-out figures are measured on
@@ -53,13 +59,40 @@ class SuccessConfig:
         validate.count(self.seed, "seed")
 
 
-def cost(sigma: np.ndarray | float, threshold: float = 0.95, step_cost: float = 0.01):
+def cost(sigma: np.ndarray | float, threshold: float = THETA, step_cost: float = STEP_COST):
     """LR §VI-A: c(s') = 0 where σ ≥ θ, else ``step_cost`` (elementwise)."""
     s = validate.array(sigma, "sigma")
     validate.real(threshold, "threshold", low=0.0, high=1.0, open_low=True)
     validate.positive(step_cost, "step_cost")
     c = np.where(s >= threshold, 0.0, step_cost)
     return float(c) if c.ndim == 0 else c
+
+
+def check_heights(heights: tuple[float, float] | None) -> None:
+    """ValueError unless ``heights`` is None or (low, high) with 0 < low < high (m), finite."""
+    if heights is None:
+        return
+    low, high = validate.reals(heights, "heights", 2, low=0.0, open_low=True)
+    if not low < high:
+        raise ValueError(f"heights must be None or (low, high) with 0 < low < high, got {heights}")
+
+
+def within_heights(tool: np.ndarray, heights: tuple[float, float] | None) -> bool:
+    """True if no height range is set or the tool height τ_z lies within it."""
+    return heights is None or bool(heights[0] <= tool[2] <= heights[1])
+
+
+def is_goal(
+    sigma: float,
+    tool: np.ndarray,
+    threshold: float = THETA,
+    heights: tuple[float, float] | None = None,
+) -> bool:
+    """LR §VI-A's goal, and the signal to close the fingers: σ ≥ θ; with ``heights`` (ours, m)
+    only while the tool height τ_z lies in that range, the heights σ's grasp tests were made at
+    (the image point alone does not say where on the rim the hand is higher or lower, since the
+    hand camera is skewed)."""
+    return bool(sigma >= threshold) and within_heights(tool, heights)
 
 
 def _points(points: np.ndarray | Iterable[float]) -> np.ndarray:
@@ -78,10 +111,17 @@ class SuccessPredictor:
     With ``config.ensemble`` = k > 1, σ is the mean of k such nets trained from different
     initial weights (seeds ``seed … seed + k − 1``) on the same tests: where the data are thin
     the nets disagree and the mean stays below θ (ours; LR train one net).
+
+    ``heights`` (m, ours): the τ_z range where σ's verdict counts (:func:`is_goal`); None: always.
     """
 
-    def __init__(self, config: SuccessConfig = SuccessConfig()):
+    def __init__(
+        self,
+        config: SuccessConfig = SuccessConfig(),
+        heights: tuple[float, float] | None = None,
+    ):
         self.config = config
+        self.heights = heights
         self.models = [
             mlp([2, config.hidden, 1], hidden="sigmoid", output="sigmoid", seed=config.seed + i)
             for i in range(config.ensemble)
@@ -105,10 +145,23 @@ class SuccessPredictor:
         s = np.mean([predict(m, p)[:, 0] for m in self.models], axis=0)
         return float(s[0]) if single else s
 
-    def predicts_success(self, points: np.ndarray) -> np.ndarray | bool:
-        """σ ≥ θ: where the controller would close the fingers."""
-        s = self(points)
-        return bool(s >= self.config.threshold) if np.ndim(s) == 0 else s >= self.config.threshold
+    @property
+    def heights(self) -> tuple[float, float] | None:
+        """The τ_z range (m) where σ's verdict counts, or None (everywhere, as in LR)."""
+        return self._heights
+
+    @heights.setter
+    def heights(self, heights: tuple[float, float] | None) -> None:
+        check_heights(heights)
+        self._heights = None if heights is None else (float(heights[0]), float(heights[1]))
+
+    def grasp_now(self, observation: Any) -> bool:
+        """Close the fingers now? σ(ι^H) ≥ θ at a height where σ's verdict counts
+        (:func:`is_goal`); False when the hand camera does not see the bowl."""
+        if observation.hand is None:
+            return False
+        sigma = float(self(np.asarray(observation.hand, dtype=float)))
+        return is_goal(sigma, observation.tool, self.config.threshold, self.heights)
 
     def cost(self, point: np.ndarray) -> float:
         """LR §VI-A's cost of the state whose hand-image point is ``point``."""
@@ -118,7 +171,7 @@ class SuccessPredictor:
         """Weights and metadata as ``.npz`` (plain arrays, loadable without pickle)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        meta = {"config": self.config.__dict__, **(metadata or {})}
+        meta = {"config": self.config.__dict__, "heights": self.heights, **(metadata or {})}
         weights = {
             f"w{i}_{k}": v.numpy()
             for i, m in enumerate(self.models)
@@ -150,6 +203,8 @@ def load_predictor(path: str | Path) -> SuccessPredictor:
                 if k.startswith(head)
             }
             model.load_state_dict(state)
+    heights = meta.get("heights")
+    pred.heights = None if heights is None else tuple(heights)
     pred.metadata = meta
     return pred
 

@@ -69,7 +69,6 @@ def resolve(name: str) -> list[str]:
 def run(
     name: str,
     seed: int = 0,
-    as_json: bool = False,
     root=None,
     update_artifacts: bool = False,
     options: dict[str, dict] | None = None,

@@ -16,7 +16,8 @@ from scipy import ndimage
 from tqdm import tqdm
 
 from course_lib.core import paths
-from course_lib.lr.cell import GraspMap, JacoCell, grasp_map, grasp_tests
+from course_lib.lr.cell import JacoCell
+from course_lib.lr.grasp_map import GraspMap, grasp_map, grasp_tests
 from course_lib.reproduce.report import Report
 
 MAP_FILE = paths.DATA / "jaco_success_map.npz"

@@ -33,6 +33,7 @@ import torch
 
 from course_lib.core import parallel, paths, seeding
 from course_lib.lr import combined, long_range
+from course_lib.lr.activation import ACTIVATION
 
 LRC_WEIGHTS = paths.DATA / "lrc_weights.npz"
 LRC_PAIRS = paths.DATA / "lrc_pairs.npz"
@@ -299,7 +300,7 @@ def train_and_evaluate_lrc(
         "grid_start_xyz": starts.tolist(),
         "hand_distance": [float(d) if np.isfinite(d) else None for d in dist],
         "max_hand_distance": float(dist.max()) if len(finite) == len(dist) else float("inf"),
-        "fraction_below_0_9": float(np.mean(dist < 0.9)),
+        "fraction_below_0_9": float(np.mean(dist < ACTIVATION)),
         "move_time_s": [m.time for m in moves],
         "settled_fraction": float(np.mean([m.settled for m in moves])),
     }
@@ -652,7 +653,7 @@ def figure_fig6(lrc_res: dict):
     ax.set(xlabel="object x (cm, long side)", ylabel="object y (cm)", aspect="equal")
     ax.set_title("(a) distance from the hand-image centre", fontsize=10)
     bx.hist(d[np.isfinite(d)], bins=np.linspace(0, 1, 21), color="0.4")
-    bx.axvline(0.9, color="r", ls="--", label="activation limit 0.9")
+    bx.axvline(ACTIVATION, color="r", ls="--", label=f"activation limit {ACTIVATION}")
     bx.axvline(PAPER["lrc_max_hand_distance"], color="C1", ls=":", label="paper's peak 0.8006")
     bx.set(xlabel=r"$\max_i |\iota_i^H|$", ylabel="object positions")
     bx.set_title("(b) histogram", fontsize=10)
@@ -679,7 +680,8 @@ def figure_times(comb: dict):
     return fig
 
 
-def _rate_plot(ax, keys: list[str], summaries: list[dict], scale: float = 1.0):
+def rate_plot(ax, keys: list[str], summaries: list[dict], scale: float = 1.0) -> None:
+    """Success rate per setting (``keys`` as numbers × ``scale``) with 95 % Wilson intervals."""
     x = np.array([float(k) for k in keys]) * scale
     rate = np.array([s["success_rate"] for s in summaries])
     ci = np.array([s["success_ci95"] for s in summaries])
@@ -695,7 +697,7 @@ def figure_pursuit(comb: dict):
 
     fig, ax = plt.subplots(figsize=(5, 3.4))
     keys = list(comb["pursuit"])
-    _rate_plot(ax, keys, [comb["pursuit"][k] for k in keys], scale=100)
+    rate_plot(ax, keys, [comb["pursuit"][k] for k in keys], scale=100)
     ax.set_xlabel("turntable radius (cm); 10 cm ≈ 2.1 cm/s")
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -708,7 +710,7 @@ def figure_robustness(comb: dict):
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.4))
     keys = list(comb["robust"])
-    _rate_plot(ax, keys, [comb["robust"][k] for k in keys])
+    rate_plot(ax, keys, [comb["robust"][k] for k in keys])
     x = [float(k) for k in keys]
     ax.plot(
         x, [comb["robust"][k]["activation_rate"] for k in keys], "s--", ms=4, label="SRC activated"
@@ -717,7 +719,7 @@ def figure_robustness(comb: dict):
     ax.set_xlabel("table-camera rotation after training (°, 8 directions)")
     ax.legend(fontsize=8)
     keys = list(comb["noise"])
-    _rate_plot(bx, keys, [comb["noise"][k] for k in keys])
+    rate_plot(bx, keys, [comb["noise"][k] for k in keys])
     bx.set_xlabel("image noise σ (normalised image units, both cameras)")
     fig.tight_layout()
     return fig

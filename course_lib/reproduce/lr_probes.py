@@ -31,6 +31,7 @@ import numpy as np
 
 from course_lib.core import paths, seeding, validate
 from course_lib.lr import combined, long_range
+from course_lib.lr.activation import ACTIVATION, in_activation_area
 from course_lib.reproduce import lr_combined as lrx
 
 RESULTS = paths.DATA / "lr_probes.json"
@@ -114,7 +115,7 @@ def activation_radius(
     height: float = 0.10,
     reach: float = 0.25,
     step: float = 0.005,
-    limit: float = 0.9,
+    limit: float = ACTIVATION,
 ) -> list[float | None]:
     """How far the *tool* may stand from the bowl, per direction, with max_i |ι_i^H| ≤ ``limit``.
 
@@ -132,7 +133,7 @@ def activation_radius(
             if np.any(xy < lo[:2]) or np.any(xy > hi[:2]):
                 break
             obs = cell.reset(tool_xyz=(*xy, height), bowl_xy=bowl_xy)
-            if long_range.hand_distance(obs.hand) > limit:
+            if not in_activation_area(obs.hand, limit):
                 found = float(r)
                 break
         out.append(found)
@@ -160,7 +161,7 @@ def _range(hand: list[float | None]) -> dict:
         "min": float(d.min()),
         "median": float(np.median(d)),
         "max": float(d.max()) if np.all(np.isfinite(d)) else None,
-        "fraction_below_0_9": float(np.mean(d < 0.9)),
+        "fraction_below_0_9": float(np.mean(d < ACTIVATION)),
         "not_visible": int(np.sum(~np.isfinite(d))),
     }
 
@@ -237,8 +238,8 @@ def fig6_probes(cell: Any, lrcs: _LRCs, protocol: ProbeProtocol, streams: seedin
             for d in r["hand_distance"]
         ]
     )
-    outside = offsets[hands > 0.9]
-    inside = offsets[hands <= 0.9]
+    outside = offsets[hands > ACTIVATION]
+    inside = offsets[hands <= ACTIVATION]
     return {
         "grid_bowl_xy": grid.tolist(),
         "grid_start_xyz": starts.tolist(),
@@ -422,7 +423,7 @@ def figure_fig6_probes(fig6: dict):
         axis.errorbar(
             x, med, yerr=[med - lo, hi_plot - med], fmt="o", capsize=4, label="median, min–max"
         )
-        axis.axhline(0.9, color="r", ls="--", label="activation limit 0.9")
+        axis.axhline(ACTIVATION, color="r", ls="--", label=f"activation limit {ACTIVATION}")
         axis.axhline(
             lrx.PAPER["lrc_max_hand_distance"], color="C1", ls=":", label="LR's peak 0.8006"
         )

@@ -42,8 +42,8 @@ from tqdm import tqdm
 
 from course_lib.core import nfq, parallel, paths, seeding
 from course_lib.lr import short_range, success
+from course_lib.lr.activation import in_activation_area
 from course_lib.lr.cell import JacoCell
-from course_lib.lr.env import check_heights
 from course_lib.reproduce.report import Report
 
 COMMAND = "python -m course_lib reproduce lr-src"
@@ -99,7 +99,7 @@ class SRCProtocol:
             raise ValueError(
                 f"selected_from must lie in 1 … nfq.keep_policies, got {self.selected_from}"
             )
-        check_heights(self.heights)
+        success.check_heights(self.heights)
         if not (self.final_bowls and self.map_bowls and self.map_dx and self.map_dy):
             raise ValueError("final_bowls, map_bowls, map_dx and map_dy must not be empty")
 
@@ -165,13 +165,13 @@ def select_policy(cell, result: nfq.TrainingResult, predictor, seed: int, p: SRC
     policies = [_q_function(result, w) for w in result.policies[-p.selected_from :]]
     table = []
     for i, q in enumerate(_tqdm(policies, desc="policy selection")):
-        controller = short_range.ShortRangeController(q, predictor, _gate(p))
+        controller = short_range.ShortRangeController(q, predictor)
         ev = short_range.evaluate(cell, controller, central, abort_on_failure=True)
         table.append({"policy": i, "central_successes": ev.successes, "tested": len(ev.runs)})
     full = [row for row in table if row["central_successes"] == p.selection_starts]
     candidates = full or sorted(table, key=lambda r: (-r["central_successes"], -r["policy"]))[:3]
     for row in _tqdm(candidates, desc="displaced bowl"):
-        controller = short_range.ShortRangeController(policies[row["policy"]], predictor, _gate(p))
+        controller = short_range.ShortRangeController(policies[row["policy"]], predictor)
         ev = short_range.evaluate(cell, controller, displaced)
         row["displaced_successes"], row["displaced_tested"] = ev.successes, len(ev.runs)
         row["displaced_mean_steps"] = ev.mean_steps
@@ -211,7 +211,7 @@ def failure_map(cell, controller, p: SRCProtocol) -> dict:
             and run.hand.size
             and np.all(np.isfinite(run.hand[0]))
         ):
-            active[i, j] = np.abs(run.hand[0]).max() <= short_range.ACTIVATION
+            active[i, j] = in_activation_area(run.hand[0])
     return {"dx": p.map_dx, "dy": p.map_dy, "failures": failures, "active": active}
 
 
@@ -308,6 +308,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     cell = JacoCell(render_table=False)
     pred = train_predictor(cell, seed, p)
     predictor = pred["predictor"]
+    predictor.heights = _gate(p)
     cfg = pred["predictor"].config
     predictor.save(
         report.artifact(short_range.PREDICTOR_PATH.name),
@@ -315,7 +316,6 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
             **meta,
             "heldout_accuracy": pred["accuracy"],
             "heldout_precision": pred["precision"],
-            "heights": _gate(p),
         },
     )
     success.save_grasp_tests(report.artifact(TESTS_FILE.name), pred["train"], pred["held"], meta)
@@ -324,14 +324,14 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     streams = seeding.Streams(seed, STREAMS)
     config = dataclasses.replace(p.nfq, seed=streams.int_seed("q weights"))
     result, env = short_range.train_src(
-        predictor, config, seed=streams.int_seed("episodes"), progress=_tqdm, heights=_gate(p)
+        predictor, config, seed=streams.int_seed("episodes"), progress=_tqdm
     )
     t_nfq = time.perf_counter()
 
     sel = select_policy(cell, result, predictor, seed, p)
     single = sel["policy"]
     q = nfq.MeanQ([_q_function(result, w) for w in result.policies]) if p.act_on_mean else single
-    controller = short_range.ShortRangeController(q, predictor, _gate(p))
+    controller = short_range.ShortRangeController(q, predictor)
     rng = streams.rng("final starts")
     finals = [
         (t, (x, 0.0))
@@ -341,7 +341,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     final = evaluate(cell, controller, finals, "final")
     single_final = final  # LR's choice, one policy, on the same starts
     if p.act_on_mean:
-        lr_choice = short_range.ShortRangeController(single, predictor, _gate(p))
+        lr_choice = short_range.ShortRangeController(single, predictor)
         single_final = evaluate(cell, lr_choice, finals, "LR")
     fmap = failure_map(cell, controller, p)
     t_eval = time.perf_counter()

@@ -440,7 +440,7 @@ def jaco_views(
 ) -> list[CameraView]:
     """The Jaco cell's ``scene`` camera, its hand camera (as the SRC sees it, bowl marked) and,
     with ``table``, the table camera."""
-    from course_lib.lr import cell as jaco
+    from course_lib.lr import config as jaco
 
     hidden = mujoco.MjvOption()
     hidden.geomgroup[jaco.ARM_LINK_GROUP] = 0  # the hand camera does not draw the links

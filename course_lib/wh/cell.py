@@ -25,6 +25,7 @@ import numpy as np
 
 from course_lib.core import paths, rotations, validate
 from course_lib.core.servo import SensorFault
+from course_lib.sim import ik
 from course_lib.sim.render import Camera
 from course_lib.vision import blobs
 
@@ -227,13 +228,12 @@ class WHCell:
         Raises ValueError when the pose is out of reach (error above 1 µm / 1 µrad at the end).
         """
         m, d, cfg = self.model, self._scratch, self.config
-        q = np.array(q0, dtype=float)
         jac = np.zeros((6, m.nv))
         q_target, q_now, err_rot = np.zeros(4), np.zeros(4), np.zeros(3)
         mujoco.mju_mat2Quat(q_target, np.ascontiguousarray(target[:3, :3]).reshape(-1))
-        damping = cfg.ik_damping**2 * np.eye(6)
-        e = np.zeros(6)
-        for _ in range(cfg.ik_iterations):
+
+        def residual(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            e = np.zeros(6)
             d.qpos[:] = q
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
@@ -242,10 +242,18 @@ class WHCell:
             mujoco.mju_mat2Quat(q_now, d.site_xmat[self.tcp])
             mujoco.mju_subQuat(err_rot, q_target, q_now)  # in the current site frame
             e[3:] = R @ err_rot
-            if np.abs(e).max() < cfg.ik_tol:
-                break
             mujoco.mj_jacSite(m, d, jac[:3], jac[3:], self.tcp)
-            q = np.clip(q + jac.T @ np.linalg.solve(jac @ jac.T + damping, e), self.lo, self.hi)
+            return e, jac
+
+        q, e = ik.damped_least_squares(
+            residual,
+            q0,
+            damping=cfg.ik_damping**2,
+            iterations=cfg.ik_iterations,
+            tol=cfg.ik_tol,
+            low=self.lo,
+            high=self.hi,
+        )
         if np.abs(e).max() > 1e-6:
             raise ValueError(f"pose out of reach: IK left an error of {np.abs(e).max():.3g}")
         return q

@@ -10,8 +10,8 @@ import numpy as np
 
 from course_lib.course import grading
 from course_lib.course.grading import Case
+from course_lib.lr.activation import in_activation_area
 from course_lib.lr.cell import action_towards
-from course_lib.lr.env import in_activation_area
 from course_lib.vision import colour
 
 CHAPTER = "00"
@@ -162,7 +162,7 @@ def check_action_towards(answer, quiet: bool = False) -> grading.CheckResult:
 
 def reference_in_activation_area(hand):
     """True iff the bowl is seen and −0.9 ≤ ι_i^H ≤ 0.9 on both axes (LR §IV-A)."""
-    return in_activation_area(hand, 0.9)
+    return in_activation_area(hand)
 
 
 def _activation_cases() -> list[Case]:

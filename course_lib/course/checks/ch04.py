@@ -35,7 +35,9 @@ def blob_centroid(patch: np.ndarray, bright: float) -> np.ndarray:
     return np.array([(w * u).sum(), (w * v).sum()]) / w.sum()
 
 
-def _binary_centroid(patch, bright):  # thresholds at half darkness: no sub-pixel edge weights
+def binary_centroid(patch: np.ndarray, bright: float) -> np.ndarray:
+    """(x, y) mean of the pixels darker than half-way to the darkest: a thresholded centroid,
+    without the darkness weights that give :func:`blob_centroid` its sub-pixel edges."""
     mask = np.asarray(patch, float) < bright - (bright - np.min(patch)) / 2
     v, u = np.nonzero(mask)
     return np.array([u.mean(), v.mean()])
@@ -71,7 +73,7 @@ def _centroid_cases() -> list[Case]:
     CHAPTER,
     reference=lambda: blob_centroid,
     wrong=[
-        lambda: _binary_centroid,
+        lambda: binary_centroid,
         lambda: _row_col,
         lambda: _brightness_weighted,
         lambda: _pixel_corners,

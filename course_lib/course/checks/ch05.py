@@ -19,7 +19,7 @@ CHAPTER = "05"
 
 def reference_cost(sigma, threshold, step_cost):
     """LR §VI-A: 0 where σ ≥ θ, else the step cost (elementwise, numpy array out)."""
-    return np.where(np.asarray(sigma, float) >= threshold, 0.0, step_cost)
+    return np.asarray(success.cost(sigma, threshold, step_cost))
 
 
 def _cost_cases() -> list[Case]:

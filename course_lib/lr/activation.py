@@ -1,0 +1,26 @@
+"""The short-range controller's activation area (LR §IV-A): where the SRC may act.
+
+LR hand control to the SRC while the object's hand-image point lies in a square around the image
+centre, ``max_i |ι_i^H| ≤ 0.9`` (normalised image, [−1, 1] per axis): near the border the
+object would leave the view after a step or two. This module is the one owner of that test;
+the environment's start poses, the SRC's start poses, the LRC's hand-over target and the
+combined system's mode choice all ask it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+ACTIVATION = 0.9  # LR §IV-A: the SRC acts while max_i |ι_i^H| ≤ 0.9
+
+
+def hand_distance(hand: np.ndarray | None) -> float:
+    """max_i |ι_i^H| (LR §VII, Fig. 6); ``inf`` when the hand camera does not see the object."""
+    if hand is None:
+        return float("inf")
+    return float(np.max(np.abs(np.asarray(hand, dtype=float))))
+
+
+def in_activation_area(hand: np.ndarray | None, limit: float = ACTIVATION) -> bool:
+    """True if the object is seen with max_i |ι_i^H| ≤ ``limit`` on both axes (LR §IV-A)."""
+    return hand_distance(hand) <= limit

@@ -1,0 +1,134 @@
+"""Grasp tests over many start poses, serial or on worker processes, and the grasp map.
+
+A grasp map (Chapter 00, ``reproduce jaco-cell``) runs the cell's real grasp test
+(:meth:`course_lib.lr.cell.JacoCell.grasp_test`) from every point of a grid of tool positions
+around the bowl: where grasping from the start height succeeds, the region the success
+predictor σ has to learn (LR §IV-B, Fig. 3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from course_lib.core import artifacts, validate
+from course_lib.lr.cell import JacoCell
+from course_lib.lr.config import GraspOutcome, JacoConfig
+
+
+@dataclass
+class GraspMap:
+    """Grasp tests over a grid of tool positions around the bowl (offsets from its centre, m)."""
+
+    x: np.ndarray  # (nx,) tool x − bowl x
+    y: np.ndarray  # (ny,) tool y − bowl y
+    success: np.ndarray  # (ny, nx) bool
+    lift: np.ndarray  # (ny, nx) m the bowl rose
+    hand: np.ndarray  # (ny, nx, 2) hand-camera point (ι_x^H, ι_y^H) at the start, NaN: not seen
+    bowl_xy: np.ndarray  # where the bowl stood (area frame)
+    height: float  # tool height at the start of each test
+
+    @property
+    def cell_area(self) -> float:
+        """Area one grid point stands for (m²)."""
+        return float(np.diff(self.x).mean() * np.diff(self.y).mean())
+
+    def save(self, path: Path) -> None:
+        np.savez_compressed(
+            path,
+            x=self.x,
+            y=self.y,
+            success=self.success.astype(np.uint8),
+            lift=self.lift.astype(np.float32),
+            hand=self.hand.astype(np.float32),
+            bowl_xy=self.bowl_xy,
+            height=self.height,
+        )
+
+    @classmethod
+    def load(cls, path: Path) -> GraspMap:
+        """A map written by :meth:`save` (no pickles; keys and shapes checked)."""
+        keys = ("x", "y", "success", "lift", "hand", "bowl_xy", "height")
+        with artifacts.open_npz(path, "grasp map", keys) as f:
+            x, y = artifacts.array(f, "x", (None,)), artifacts.array(f, "y", (None,))
+            grid = (len(y), len(x))
+            artifacts.array(f, "success", grid)
+            artifacts.array(f, "lift", grid)
+            validate.array(f["hand"], "entry 'hand'", (*grid, 2), finite=False)
+            return cls(
+                f["x"],
+                f["y"],
+                f["success"].astype(bool),
+                f["lift"].astype(float),
+                f["hand"].astype(float),
+                artifacts.array(f, "bowl_xy", (2,)),
+                float(artifacts.array(f, "height", ())),
+            )
+
+
+def grasp_tests(
+    cell: JacoCell, tools, bowls, workers: int | None = 1, progress=None
+) -> list[tuple[np.ndarray | None, GraspOutcome]]:
+    """A grasp test from each start (tool xyz, bowl xy), each from a fresh reset: per start the
+    hand-camera point at the start (None: bowl not seen) and the outcome.
+
+    The tests are independent, so ``workers`` > 1 (None: :func:`course_lib.core.parallel.
+    default_workers`) runs them on spawned processes, each with a cell of this one's config;
+    a reset leaves nothing of the previous test, so the outcomes are the serial ones.
+    ``progress`` wraps the stream of results (e.g. tqdm; called with ``total=``).
+    """
+    from course_lib.core import parallel
+
+    starts = [
+        (np.asarray(t, float), np.asarray(b, float)) for t, b in zip(tools, bowls, strict=True)
+    ]
+    workers = parallel.default_workers() if workers is None else workers
+    if workers == 1:
+        wrap = progress or (lambda results, **_: results)
+        return list(wrap((_grasp_from(cell, *s) for s in starts), total=len(starts)))
+    return parallel.map_ordered(
+        _worker_grasp_test,
+        starts,
+        workers,
+        initializer=_open_worker_cell,
+        initargs=(cell.config, cell.render_table),
+        chunksize=max(1, len(starts) // (8 * workers)),
+        progress=progress,
+    )
+
+
+def _grasp_from(cell: JacoCell, tool, bowl) -> tuple[np.ndarray | None, GraspOutcome]:
+    obs = cell.reset(tool_xyz=tool, bowl_xy=bowl)
+    return obs.hand, cell.grasp_test()
+
+
+_WORKER_CELL: JacoCell | None = None  # the cell of a grasp_tests worker process
+
+
+def _open_worker_cell(config: JacoConfig, render_table: bool) -> None:
+    global _WORKER_CELL
+    _WORKER_CELL = JacoCell(config, render_table)
+
+
+def _worker_grasp_test(start) -> tuple[np.ndarray | None, GraspOutcome]:
+    return _grasp_from(_WORKER_CELL, *start)
+
+
+def grasp_map(
+    cell: JacoCell, x, y, bowl_xy=(0.0, 0.0), height=None, progress=None, workers: int | None = 1
+) -> GraspMap:
+    """Run a grasp test from every tool position (bowl + (x_j, y_i), height), each from a fresh
+    reset (:func:`grasp_tests`, on ``workers`` processes). ``progress`` wraps the results."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    bowl = np.asarray(bowl_xy, float)
+    height = cell.config.start_height if height is None else float(height)
+    tools = [(bowl[0] + xj, bowl[1] + yi, height) for yi in y for xj in x]
+    results = grasp_tests(cell, tools, [bowl] * len(tools), workers, progress)
+    shape = (len(y), len(x))
+    success = np.array([r[1].success for r in results], bool).reshape(shape)
+    lift = np.array([r[1].lift for r in results], float).reshape(shape)
+    nan = np.full(2, np.nan)
+    hand = np.array([nan if r[0] is None else r[0] for r in results], float).reshape(*shape, 2)
+    return GraspMap(x, y, success, lift, hand, bowl, height)

@@ -1,0 +1,47 @@
+"""Damped-least-squares inverse kinematics, the one IK of both cells (WH's and LR's).
+
+Each iteration solves the normal equations of the damped problem,
+``Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e``, for the 6-D pose error ``e`` and its Jacobian ``J`` (Chapter 04
+derives it; Nakamura & Hanafusa 1986, Wampler 1986): λ keeps the step bounded near
+singularities, where plain Gauss–Newton would jump. What ``e`` and ``J`` are (the tool's
+position and orientation in the world, or relative to a turning link) is the cell's business:
+it passes a ``residual`` that runs MuJoCo's kinematics at ``q`` and returns both.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+Residual = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]  # q → (error e, Jacobian J)
+
+
+def damped_least_squares(
+    residual: Residual,
+    q0: np.ndarray,
+    *,
+    damping: float,
+    iterations: int,
+    tol: float,
+    low: np.ndarray,
+    high: np.ndarray,
+    max_step: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Joint angles from ``q0`` by damped least squares; returns (q, the last error e).
+
+    ``damping`` is λ² (the cells state λ); iteration stops once max |e| < ``tol`` or after
+    ``iterations`` steps. ``max_step`` (rad) scales a step down so no joint moves more than that
+    per iteration; each step is clipped to the joint limits ``low`` … ``high``.
+    """
+    q = np.array(q0, dtype=float)
+    e = np.zeros(6)
+    for _ in range(iterations):
+        e, jac = residual(q)
+        if np.abs(e).max() < tol:
+            break
+        dq = jac.T @ np.linalg.solve(jac @ jac.T + damping * np.eye(len(e)), e)
+        if max_step is not None:
+            dq *= min(1.0, max_step / np.abs(dq).max())
+        q = np.clip(q + dq, low, high)
+    return q, e
