@@ -165,14 +165,14 @@ def test_learned_mapping_rejects_wrong_widths(learned):
 
 # ---------------------------------------------------------------- the chapters' experiments
 
-from course_lib.reproduce import mapping as mp  # noqa: E402
+from course_lib.wh import convergence, network_shift  # noqa: E402
 
 
 def test_loop_gains_of_the_shifts_match_their_closed_forms(learned):
     f, _, _ = learned
     s_ref_learned = m1.zero_crossings(f, -320, 320)
     goal_x = np.array([[-0.3], [0.1], [0.35]])
-    limits = mp.shift_rho_limits(f, PAN.sense, s_ref_learned, goal_x)
+    limits = network_shift.shift_rho_limits(f, PAN.sense, s_ref_learned, goal_x)
     for x, r5, r6 in zip(goal_x[:, 0], limits["eq5"], limits["eq6"], strict=True):
         dg = PAN.dg(-x)  # the world's slope at the goal
         assert r5 == pytest.approx(2 / (f.jacobian(s_ref_learned)[0, 0] * dg), rel=1e-5)
@@ -186,19 +186,21 @@ def test_step_counts_mark_failures_and_summarise():
     def sense(x):
         return -100.0 * np.asarray(x)  # J_g = +100: loop gain 0.01·100 = 1
 
-    counts = mp.shift_step_counts(
+    counts = network_shift.shift_step_counts(
         linear, sense, np.array([5.0]), np.array([[20.0]]), np.array([[0.0], [0.4]]),
         servo.StepRule(rho=0.5), tol=1e-9, max_steps=200,
     )  # fmt: skip
     # ρ = 0.5 halves the motion per step, from |M₁| = 0.2 (x = 0) and 0.6 (x = 0.4)
     np.testing.assert_array_equal(counts["eq5"], [np.ceil(np.log2(np.array([0.2, 0.6]) / 1e-9))])
     np.testing.assert_array_equal(counts["eq5"], counts["eq6"])  # linear: the shifts coincide
-    unstable = mp.shift_step_counts(
+    unstable = network_shift.shift_step_counts(
         linear, sense, np.array([5.0]), np.array([[20.0]]), np.array([[0.0]]),
         servo.StepRule(rho=2.5), max_steps=50,
     )  # fmt: skip
     assert np.isnan(unstable["eq5"]).all() and np.isnan(unstable["eq6"]).all()
-    summary = mp.summarise_steps({"eq5": np.array([[1.0, 3.0]]), "eq6": np.array([[2.0, np.nan]])})
+    summary = network_shift.summarise_steps(
+        {"eq5": np.array([[1.0, 3.0]]), "eq6": np.array([[2.0, np.nan]])}
+    )
     assert summary["median_eq5"] == 2 and summary["converged_eq6"] == 0.5
     assert summary["eq5_fewer"] == 1.0
 
@@ -207,7 +209,7 @@ def test_some_over_sized_nets_lose_a_goal_outside_their_data():
     """WH §II-C's caveat as a rate over ten draws, not one draw's outcome: whether a 1-8-1 net
     bends back outside its data flips with the BLAS kernel. Measured over seeds 0–9: eq. 6 lost
     the goal in 4 (default and AVX2 kernels) to 7 (SSE4_2) draws, eq. 5 in 2 to 3."""
-    draws = mp.outside_goal_draws(-300.0, range(10))
+    draws = convergence.outside_goal_draws(-300.0, range(10))
     half_width = draws[0].net.world.half_width
     for d in draws:
         assert d.net.s.min() > -50 and d.net.s.max() < 200  # data far from −300 px
@@ -221,9 +223,11 @@ def test_some_over_sized_nets_lose_a_goal_outside_their_data():
 
 
 def test_both_shifts_reach_goals_in_two_dimensions():
-    two = mp.learned_2d(tol=1e-12)  # S'_ref measured precisely: eq. 5's zero is then exact
+    two = network_shift.learned_2d(
+        tol=1e-12
+    )  # S'_ref measured precisely: eq. 5's zero is then exact
     assert np.abs(two.s_ref_learned - two.world.s_ref).max() > 0.5  # S'_ref ≠ S_ref
-    for p in mp.goal_grid(two.world, 2):
+    for p in network_shift.goal_grid(two.world, 2):
         s_goal = two.world.sense(p)
         for f2 in (
             servo.input_shift(two.f, s_goal, two.s_ref_learned),
@@ -238,13 +242,13 @@ def test_both_shifts_reach_goals_in_two_dimensions():
 
 def test_setup_and_bisection_validation(learned):
     with pytest.raises(ValueError, match="rho"):
-        mp.MappingSetup(rho=0.0)
+        convergence.MappingSetup(rho=0.0)
     with pytest.raises(ValueError, match="samples"):
-        mp.MappingSetup(samples=1)
-    chapter = mp.learned_1d()
+        convergence.MappingSetup(samples=1)
+    chapter = convergence.learned_1d()
     with pytest.raises(ValueError, match="converging low"):
-        mp.observed_rho_limit(chapter, 2.5, 3.0)
-    assert mp.predicted_rho_limit(chapter) == pytest.approx(
+        convergence.observed_rho_limit(chapter, 2.5, 3.0)
+    assert convergence.predicted_rho_limit(chapter) == pytest.approx(
         2 / (chapter.f.jacobian([chapter.s_ref_learned])[0, 0]
              * PAN.dg(-chapter.x_stable)), rel=1e-9
     )  # fmt: skip

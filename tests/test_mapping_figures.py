@@ -4,7 +4,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from course_lib.reproduce import mapping as mp
+from course_lib.wh import mapping_figures
 
 
 def test_each_goal_shows_its_rho_star_and_converged_runs():
@@ -12,7 +12,7 @@ def test_each_goal_shows_its_rho_star_and_converged_runs():
     limits = {"eq5": np.array([0.5, 1.2, 1.9, 0.8, 2.1, 1.4]), "eq6": np.full(6, 1.9)}
     counts = {"eq5": np.array([[np.nan, 3.0]] * 6), "eq6": np.array([[2.0, 3.0]] * 6)}
     fig, axes = plt.subplots(1, 2)
-    mp.plot_goal_rho_limits(axes, goals, limits, counts, rho=1.0)
+    mapping_figures.plot_goal_rho_limits(axes, goals, limits, counts, rho=1.0)
     shown = {(round(t.get_position()[0], 6), round(t.get_position()[1], 6)): t.get_text()
              for t in axes[0].texts}  # fmt: skip
     plt.close(fig)
@@ -24,5 +24,5 @@ def test_each_goal_shows_its_rho_star_and_converged_runs():
 def test_goals_must_form_a_grid():
     fig, axes = plt.subplots(1, 2)
     with pytest.raises(ValueError, match="full grid"):
-        mp.plot_goal_rho_limits(axes, np.array([[0, 0], [1, 1], [0, 1]]), {}, {}, 1.0)
+        mapping_figures.plot_goal_rho_limits(axes, np.array([[0, 0], [1, 1], [0, 1]]), {}, {}, 1.0)
     plt.close(fig)
