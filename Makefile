@@ -20,6 +20,7 @@ $(STAMP): environment.txt pyproject.toml
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy course_lib
 	$(PY) -m course_lib release --check
 	MPLBACKEND=Agg $(PY) -m pytest -n 2 --nbmake --nbmake-timeout=300 tests notebooks solutions
 	$(MAKE) --no-print-directory test-kernels

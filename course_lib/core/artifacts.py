@@ -1,4 +1,7 @@
-"""Reading saved ``.npz`` artifacts (weights, grasp tests, maps): one loader for all of them.
+"""Saved ``.npz`` artifacts (weights, grasp tests, maps): one writer and one loader for all.
+
+:func:`save_npz` writes named arrays and a JSON ``metadata`` entry (plain arrays, loadable
+without pickle).
 
 :func:`open_npz` always passes ``allow_pickle=False``, checks that the keys an artifact needs are
 there, and turns any error raised while reading it (a truncated zip, bad JSON, a weight of the
@@ -12,7 +15,7 @@ from __future__ import annotations
 
 import json
 import zipfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -24,6 +27,24 @@ from course_lib.core import validate
 
 class ArtifactError(ValueError):
     """A file that is not the artifact it was loaded as (names the file and the artifact)."""
+
+
+def save_npz(
+    path: str | Path,
+    arrays: Mapping[str, Any],
+    metadata: dict | None = None,
+    compress: bool = False,
+) -> Path:
+    """``arrays`` and, unless None, ``metadata`` as a JSON string entry ``metadata``, to the
+    ``.npz`` at ``path`` (its folder created); read back with :func:`open_npz`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    entries = dict(arrays)
+    if metadata is not None:
+        entries["metadata"] = np.array(json.dumps(metadata))
+    write: Callable[..., None] = np.savez_compressed if compress else np.savez
+    write(path, **entries)
+    return path
 
 
 @contextmanager

@@ -178,7 +178,7 @@ def train_cg(
             p.grad = None
         value = ((model(xt) - yt) ** 2).mean()
         value.backward()
-        grad = torch.cat([p.grad.reshape(-1) for p in params])
+        grad = torch.cat([p.grad.reshape(-1) for p in params if p.grad is not None])
         return value.item(), grad.numpy().copy()
 
     def record(theta: np.ndarray) -> None:

@@ -25,7 +25,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -223,7 +223,7 @@ class QFunction(GreedyQ):
             return self._all_actions(self.scale(states)).numpy().astype(np.float64)
 
     def _all_actions(self, s: torch.Tensor) -> torch.Tensor:
-        first, rest = self.model[0], self.model[1:]
+        first, rest = cast(torch.nn.Linear, self.model[0]), self.model[1:]
         w_s, w_a = first.weight[:, : self.state_dim], first.weight[:, self.state_dim :]
         pre = (s @ w_s.T)[:, None, :] + (self._actions_t @ w_a.T + first.bias)[None, :, :]
         return rest(pre).squeeze(-1)
@@ -452,8 +452,8 @@ def run_episode(
         obs = nxt
         if terminated or truncated:
             break
-    s, a, c, s2, o = zip(*rows, strict=True)
-    return Episode(Transitions(s, a, c, s2, o), outcome, len(rows), total, info)
+    columns = (np.asarray(col) for col in zip(*rows, strict=True))
+    return Episode(Transitions(*columns), outcome, len(rows), total, info)
 
 
 @dataclass
@@ -471,7 +471,7 @@ def train(
     learner: NFQ,
     seed: int = 0,
     classify: Callable[[bool, dict], int] = outcome_from_info,
-    progress: Callable[[Sequence], Any] | None = None,
+    progress: Callable[..., Any] | None = None,
 ) -> TrainingResult:
     """LR §VI-C's schedule: alternate greedy and ε-greedy episodes, one NFQ update after each;
     then ``offline_updates`` updates on the stored data, keeping the last ``keep_policies``.
@@ -489,9 +489,13 @@ def train(
     kept: deque[dict[str, np.ndarray]] = deque(maxlen=cfg.keep_policies)
     for i in wrap(range(cfg.episodes), desc="NFQ episodes"):
         eps = 0.0 if i % 2 == 0 else cfg.epsilon  # LR §VI-C: greedy and ε-greedy alternate
+
+        def policy(s: np.ndarray, eps: float = eps) -> int:
+            return learner.act(s, rng, eps)
+
         ep = run_episode(
             env,
-            lambda s, eps=eps: learner.act(s, rng, eps),
+            policy,
             seed=int(rng.integers(2**31)),
             max_steps=cfg.max_steps,
             classify=classify,
@@ -527,8 +531,6 @@ def _goal_states(data: Transitions, n: int) -> np.ndarray | None:
 def save_policy(path: str | Path, q: QFunction | MeanQ, metadata: dict | None = None) -> Path:
     """Write a Q-function (weights, action encodings, state scaling, metadata) as ``.npz``;
     a :class:`MeanQ` stores each member's weights (``w0_…``, ``w1_…``, …)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     members = q.members if isinstance(q, MeanQ) else [q]
     first = members[0]
     if any((m.hidden, m.output) != (first.hidden, first.output) for m in members):
@@ -539,15 +541,8 @@ def save_policy(path: str | Path, q: QFunction | MeanQ, metadata: dict | None = 
         weights = {f"w{i}_{k}": v for i, m in enumerate(members) for k, v in m.weights().items()}
     else:
         weights = {f"w_{k}": v for k, v in q.weights().items()}
-    np.savez(
-        path,
-        actions=first.actions,
-        low=first.low,
-        high=first.high,
-        metadata=np.array(json.dumps(meta)),
-        **weights,
-    )
-    return path
+    arrays = {"actions": first.actions, "low": first.low, "high": first.high, **weights}
+    return artifacts.save_npz(path, arrays, meta)
 
 
 def load_policy(path: str | Path) -> QFunction | MeanQ:
@@ -567,9 +562,9 @@ def load_policy(path: str | Path) -> QFunction | MeanQ:
             }
             q.load_weights(weights)
             members.append(q)
-    q = MeanQ(members) if "members" in meta else members[0]
-    q.metadata = meta
-    return q
+    policy: QFunction | MeanQ = MeanQ(members) if "members" in meta else members[0]
+    policy.metadata = meta
+    return policy
 
 
 def config_dict(config: NFQConfig) -> dict:

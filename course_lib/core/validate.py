@@ -34,13 +34,13 @@ def _describe(value: Any) -> str:
 
 
 def _range_text(low: float | None, high: float | None, open_low: bool, open_high: bool) -> str:
-    low, high = (None if v is None else f"{v:g}" for v in (low, high))
-    if low is not None and high is not None:
-        return f"in {'(' if open_low else '['}{low}, {high}{')' if open_high else ']'}"
-    if low is not None:
-        return f"{'>' if open_low else '≥'} {low}"
-    if high is not None:
-        return f"{'<' if open_high else '≤'} {high}"
+    lo, hi = (None if v is None else f"{v:g}" for v in (low, high))
+    if lo is not None and hi is not None:
+        return f"in {'(' if open_low else '['}{lo}, {hi}{')' if open_high else ']'}"
+    if lo is not None:
+        return f"{'>' if open_low else '≥'} {lo}"
+    if hi is not None:
+        return f"{'<' if open_high else '≤'} {hi}"
     return ""
 
 
@@ -105,8 +105,10 @@ def reals(
         raise ArgumentTypeError(f"{name} must be a sequence of {length} numbers, got {value!r}")
     if len(value) != length:
         raise ValueError(f"{name} must have {length} entries, got {len(value)}: {value!r}")
-    bounds = dict(low=low, high=high, open_low=open_low, open_high=open_high)
-    return tuple(real(v, f"{name}[{i}]", **bounds) for i, v in enumerate(value))
+    return tuple(
+        real(v, f"{name}[{i}]", low=low, high=high, open_low=open_low, open_high=open_high)
+        for i, v in enumerate(value)
+    )
 
 
 def counts(

@@ -155,7 +155,8 @@ def execute(
                     ended, stopped = TIMED_OUT, index
                     break
             if ended:
-                run_sync(client.km.interrupt_kernel)()
+                # nbclient's km is an AsyncKernelManager (typed as its base class)
+                run_sync(client.km.interrupt_kernel)()  # type: ignore[union-attr, arg-type]
             client.timeout = REPORT_TIMEOUT
             try:
                 client.execute_cell(nb.cells[last], last)

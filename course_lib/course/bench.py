@@ -113,7 +113,9 @@ def nfq_fit_peak(patterns: int = 14_000, repeat: int = 3) -> dict[str, float]:
         for threads, suffix in ((1, ""), (2, "_2t")):
             torch.set_num_threads(threads)
             clock = time.thread_time if threads == 1 else time.perf_counter
-            fit_ms, torch_ms, peak = [], [], []
+            fit_ms: list[float] = []
+            torch_ms: list[float] = []
+            peak: list[float] = []
             for _ in range(repeat):
                 fit_ms.append(timeit(fit, 1, warmup=0 if fit_ms else 1, clock=clock))
                 peak.append(sgemm_gflops(clock=clock))

@@ -383,7 +383,7 @@ class JacoCell:
             raise ValueError(f"tool_xyz must be three finite numbers, got {tool_xyz!r}")
         goal = np.clip(xyz, cfg.travel_low, cfg.travel_high)
         if max_time is None:
-            max_time = np.linalg.norm(goal - self._command) / cfg.move_speed + 0.5
+            max_time = float(np.linalg.norm(goal - self._command)) / cfg.move_speed + 0.5
         periods = max(1, int(round(max_time / cfg.control_period)))
         for _ in range(periods):
             self._move_period(goal, cfg.move_speed)

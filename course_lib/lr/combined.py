@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from course_lib.core import validate
 from course_lib.lr.activation import ACTIVATION, in_activation_area
@@ -77,13 +78,13 @@ class ShortRangePolicy(Protocol):
     """What the combined system hands over to, e.g.
     :class:`course_lib.lr.short_range.ShortRangeController`."""
 
-    def __call__(self, observation: Any) -> np.ndarray:
+    def __call__(self, observation: Any, /) -> np.ndarray:
         """The action in {−1, 0, 1}³ for this control period."""
 
-    def should_grasp(self, observation: Any) -> bool:
+    def should_grasp(self, observation: Any, /) -> bool:
         """Close the fingers now: the one owner of this decision (σ ≥ θ, LR §VI-A)."""
 
-    def sigma(self, observation: Any) -> float | None:
+    def sigma(self, observation: Any, /) -> float | None:
         """σ(ι^H) for the record (None where the hand camera does not see the object)."""
 
 
@@ -352,7 +353,7 @@ class ImageNoise:
         return see
 
 
-def largest_safe_error(errors: np.ndarray, rates: np.ndarray, level: float = 0.95) -> float:
+def largest_safe_error(errors: ArrayLike, rates: ArrayLike, level: float = 0.95) -> float:
     """The largest error size up to which every tested size kept a success rate ≥ ``level``.
 
     ``errors`` ascending (e.g. degrees of camera rotation), ``rates`` the success rate at each;

@@ -62,7 +62,9 @@ class PredictorCost:
     the one owner of this decision; :meth:`of` takes all three from a predictor).
     """
 
-    success: Callable[[np.ndarray], float] = _never  # σ: hand point (ι_x^H, ι_y^H) → [0, 1]
+    success: Callable[[np.ndarray], float | np.ndarray] = (
+        _never  # σ: hand point (ι_x^H, ι_y^H) → [0, 1]
+    )
     threshold: float = THETA  # θ (LR §VI-A)
     step_cost: float = STEP_COST  # cost of a step outside the goal (LR §VI-A)
     heights: tuple[float, float] | None = None  # m: τ_z range where σ's verdict counts (ours)
@@ -113,7 +115,7 @@ class JacoGraspEnv(gym.Env):
         self.cell = JacoCell(config, render_table=False)
         lo, hi = config.area_low, config.area_high
         v = 4 * config.speed  # generous: tracking overshoot included
-        self.observation_space = spaces.Box(
+        self.observation_space: spaces.Box = spaces.Box(
             low=np.array([-1, -1, -np.pi, lo[2] - 0.02, -v, -v], dtype=np.float32),
             high=np.array([1, 1, np.pi, hi[2] + 0.02, v, v], dtype=np.float32),
             dtype=np.float32,

@@ -36,16 +36,17 @@ class GraspMap:
         return float(np.diff(self.x).mean() * np.diff(self.y).mean())
 
     def save(self, path: Path) -> None:
-        np.savez_compressed(
-            path,
-            x=self.x,
-            y=self.y,
-            success=self.success.astype(np.uint8),
-            lift=self.lift.astype(np.float32),
-            hand=self.hand.astype(np.float32),
-            bowl_xy=self.bowl_xy,
-            height=self.height,
-        )
+        """The map as a compressed ``.npz`` (read back by :meth:`load`)."""
+        arrays = {
+            "x": self.x,
+            "y": self.y,
+            "success": self.success.astype(np.uint8),
+            "lift": self.lift.astype(np.float32),
+            "hand": self.hand.astype(np.float32),
+            "bowl_xy": self.bowl_xy,
+            "height": self.height,
+        }
+        artifacts.save_npz(path, arrays, compress=True)
 
     @classmethod
     def load(cls, path: Path) -> GraspMap:
@@ -113,6 +114,8 @@ def _open_worker_cell(config: JacoConfig, render_table: bool) -> None:
 
 
 def _worker_grasp_test(start) -> tuple[np.ndarray | None, GraspOutcome]:
+    if _WORKER_CELL is None:
+        raise RuntimeError("a grasp_tests worker runs only after _open_worker_cell")
     return _grasp_from(_WORKER_CELL, *start)
 
 

@@ -20,7 +20,6 @@ the test height of the object.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -75,11 +74,11 @@ def sweep_path(config: LRCConfig = LRCConfig(), n: int | None = None) -> np.ndar
     n = config.n_pairs if n is None else validate.count(n, "n (points)", low=2)
     hx, hy = config.area[0] / 2, config.area[1] / 2
     ys = np.linspace(-hy, hy, config.rows)
-    corners = []
+    path = []
     for i, y in enumerate(ys):
         xs = (-hx, hx) if i % 2 == 0 else (hx, -hx)
-        corners += [(xs[0], y), (xs[1], y)]
-    corners = np.asarray(corners)
+        path += [(xs[0], y), (xs[1], y)]
+    corners = np.asarray(path)
     seg = np.linalg.norm(np.diff(corners, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     t = np.linspace(0.0, s[-1], n)
@@ -146,6 +145,7 @@ class LongRangeController:
 
     def __init__(self, model: torch.nn.Module, config: LRCConfig = LRCConfig(), history=None):
         self.model, self.config = model, config
+        self.metadata: dict = {}  # what the artifact stored (set by load)
         self.scale = np.asarray(config.area, dtype=float) / 2
         self.history = np.asarray([] if history is None else history, dtype=float)
 
@@ -168,7 +168,7 @@ class LongRangeController:
         """Weights and config to ``.npz`` (no pickles); ``metadata`` is stored as JSON."""
         arrays = {f"p{i}": p.detach().numpy() for i, p in enumerate(self.model.parameters())}
         meta = {"config": asdict(self.config), **metadata}
-        np.savez(path, history=self.history, metadata=json.dumps(meta), **arrays)
+        artifacts.save_npz(path, {"history": self.history, **arrays}, meta)
 
     @classmethod
     def load(cls, path: Path) -> LongRangeController:
@@ -176,9 +176,10 @@ class LongRangeController:
         with artifacts.open_npz(path, "long-range controller", ["metadata", "history"]) as f:
             meta = artifacts.metadata(f, ["config"])
             cfg = meta["config"]
-            config = LRCConfig(
-                **{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}
-            )
+            fields: dict[str, Any] = {
+                k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()
+            }
+            config = LRCConfig(**fields)
             model = nets.mlp([2, *config.hidden, 2], hidden="sigmoid", seed=config.seed)
             params = list(model.parameters())
             with torch.no_grad():
@@ -309,7 +310,11 @@ def activation_extent(
         if inside(r * u):
             out[name] = r
             continue
-        out[name] = bisect(lambda d, u=u: inside(d * u), 0.0, r, tol=tol)
+
+        def along(d: float, u: np.ndarray = u) -> bool:
+            return inside(d * u)
+
+        out[name] = bisect(along, 0.0, r, tol=tol)
     return out
 
 

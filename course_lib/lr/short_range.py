@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from course_lib.core import nfq, paths, validate
 from course_lib.lr.activation import ACTIVATION, in_activation_area
@@ -110,8 +111,8 @@ class SRCRun:
 def run_src(
     cell: Any,
     controller: ShortRangeController,
-    tool_xyz: Sequence[float],
-    bowl_xy: Sequence[float],
+    tool_xyz: ArrayLike,
+    bowl_xy: ArrayLike,
     max_steps: int = 50,
 ) -> SRCRun:
     """Reset the cell to a start pose, act greedily until σ ≥ θ, then test the grasp in physics.
@@ -201,7 +202,7 @@ class Evaluation:
 def evaluate(
     cell: Any,
     controller: ShortRangeController,
-    starts: Sequence[tuple[np.ndarray, np.ndarray]],
+    starts: Sequence[tuple[ArrayLike, ArrayLike]],
     abort_on_failure: bool = False,
     max_steps: int = 50,
     progress: Callable | None = None,

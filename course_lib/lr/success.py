@@ -15,13 +15,13 @@ one owner of that decision: θ, the height range where σ's verdict counts (ours
 
 from __future__ import annotations
 
-import json
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from course_lib.core import artifacts, validate
 from course_lib.core.nets import RpropConfig, mlp, predict, train_rprop
@@ -95,7 +95,7 @@ def is_goal(
     return bool(sigma >= threshold) and within_heights(tool, heights)
 
 
-def _points(points: np.ndarray | Iterable[float]) -> np.ndarray:
+def _points(points: ArrayLike) -> np.ndarray:
     p = validate.array(points, "points", finite=False)
     p = p.reshape(1, -1) if p.ndim == 1 else p
     if p.ndim != 2 or p.shape[1] != 2:
@@ -169,16 +169,13 @@ class SuccessPredictor:
 
     def save(self, path: str | Path, metadata: dict | None = None) -> Path:
         """Weights and metadata as ``.npz`` (plain arrays, loadable without pickle)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         meta = {"config": self.config.__dict__, "heights": self.heights, **(metadata or {})}
         weights = {
             f"w{i}_{k}": v.numpy()
             for i, m in enumerate(self.models)
             for k, v in m.state_dict().items()
         }
-        np.savez(path, metadata=np.array(json.dumps(meta)), **weights)
-        return path
+        return artifacts.save_npz(path, weights, meta)
 
 
 def load_predictor(path: str | Path) -> SuccessPredictor:
@@ -237,7 +234,7 @@ def fit_checked(
 # ---------------------------------------------------------------- measuring a predictor
 
 
-def precision_recall(sigma: np.ndarray, success: np.ndarray, threshold: float) -> tuple:
+def precision_recall(sigma: ArrayLike, success: ArrayLike, threshold: float) -> tuple:
     """(precision, recall) of the rule σ ≥ θ against observed outcomes.
 
     Precision: of the points predicted successful, the fraction that really succeeded (NaN if
@@ -253,7 +250,7 @@ def precision_recall(sigma: np.ndarray, success: np.ndarray, threshold: float) -
     return precision, recall
 
 
-def accuracy(sigma: np.ndarray, success: np.ndarray, cut: float = 0.5) -> float:
+def accuracy(sigma: ArrayLike, success: ArrayLike, cut: float = 0.5) -> float:
     """Fraction of outcomes the rule σ ≥ ``cut`` gets right."""
     s, y = validate.array(sigma, "sigma").reshape(-1), np.asarray(success, bool).reshape(-1)
     if len(s) != len(y):
@@ -300,19 +297,14 @@ class GraspTests:
 
     @classmethod
     def from_arrays(cls, f: Any, prefix: str = "") -> GraspTests:
-        return cls(
-            *(f[prefix + k] for k in ("points", "success", "tool", "bowl", "lift")),
-            sim_time=float(f[prefix + "sim_time"]) if prefix + "sim_time" in f.files else 0.0,
-        )
+        arrays = {k: f[prefix + k] for k in ("points", "success", "tool", "bowl", "lift")}
+        sim_time = float(f[prefix + "sim_time"]) if prefix + "sim_time" in f.files else 0.0
+        return cls(**arrays, sim_time=sim_time)
 
 
 def save_grasp_tests(path: str | Path, train: GraspTests, held: GraspTests, metadata: dict):
     """Training and held-out grasp tests in one ``.npz`` with JSON metadata."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    meta = np.array(json.dumps(metadata))
-    np.savez(path, metadata=meta, **train.arrays("train_"), **held.arrays("held_"))
-    return path
+    return artifacts.save_npz(path, {**train.arrays("train_"), **held.arrays("held_")}, metadata)
 
 
 def load_grasp_tests(path: str | Path) -> tuple[GraspTests, GraspTests, dict]:
@@ -330,7 +322,7 @@ def collect_grasp_tests(
     cell: Any,
     n: int,
     rng: np.random.Generator,
-    window: tuple[float, float] = (0.15, 0.12),
+    window: Sequence[float] = (0.15, 0.12),
     heights: tuple[float, float] = (0.05, 0.15),
     progress: Callable | None = None,
     accept: Callable[[np.ndarray], bool] | None = None,

@@ -10,6 +10,8 @@ import importlib
 import json
 import sys
 import time
+from collections.abc import Mapping
+from typing import Any
 
 from course_lib.core import paths
 from course_lib.reproduce.report import Report
@@ -71,7 +73,7 @@ def run(
     seed: int = 0,
     root=None,
     update_artifacts: bool = False,
-    options: dict[str, dict] | None = None,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> dict:
     """Run a section or group, write its report under ``root`` (default ``./reports``) and its
     artifacts under ``root/artifacts``, or over the committed ones in ``course_lib/data`` with

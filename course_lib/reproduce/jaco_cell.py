@@ -70,7 +70,7 @@ def stability(
         tools.append(np.clip(tool, cell.config.area_low, cell.config.area_high))
         cells.append((i, j))
     results = grasp_tests(cell, tools, [gm.bowl_xy] * len(tools), workers, _progress("perturbed"))
-    same = {"interior": [], "border": []}
+    same: dict[str, list[bool]] = {"interior": [], "border": []}
     for (i, j), (_, outcome) in zip(cells, results, strict=True):
         agrees = outcome.success == gm.success[i, j]
         same["border" if border[i, j] else "interior"].append(agrees)

@@ -669,7 +669,7 @@ def figure_times(comb: dict):
     fig, ax = plt.subplots(figsize=(6, 3.4))
     bins = np.linspace(
         0, max([*comb["combined"]["times_s"], *comb["oracle"]["times_s"], 6.0]) + 0.5, 30
-    )
+    ).tolist()
     ax.hist(comb["combined"]["times_s"], bins=bins, alpha=0.7, label="combined (LRC → SRC)")
     ax.hist(comb["oracle"]["times_s"], bins=bins, alpha=0.7, label="oracle (true position)")
     ax.axvline(PAPER["combined_mean_time_s"], color="k", ls="--", label="paper 4.06 s")

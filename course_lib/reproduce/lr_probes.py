@@ -543,7 +543,7 @@ def run(seed: int, report, protocol: ProbeProtocol | None = None) -> dict:
         ],  # fmt: skip
         caption="LR Fig. 6 (max_i |ι_i^H| after the LRC move; LR: peak 0.8006, all < 0.9)",
     )
-    rows = []
+    rows: list[list[Any]] = []
     for c in CONDITIONS:
         for m in MODES:
             v = hand["pooled"][c][m]

@@ -220,11 +220,11 @@ def aggregate(target: str, results: Sequence[SeedResult], wall_s: float | None =
     for section in reproduce.resolve(target):
         figures = {}
         for h in headlines(section):
-            per_seed = {r.seed: h.read(r.figures.get(section, {})) for r in ok}
+            per_seed = {r.seed: h.read((r.figures or {}).get(section, {})) for r in ok}
             figures[h.path] = {"label": h.label, "paper": h.paper, **summarise(per_seed)}
         sections[section] = {
             "seeds": [r.seed for r in results],
-            "failed": {str(r.seed): r.error.splitlines()[-1] for r in results if not r.ok},
+            "failed": {str(r.seed): str(r.error).splitlines()[-1] for r in results if not r.ok},
             "seconds": {str(r.seed): round(r.seconds, 1) for r in results},
             "figures": figures,
         }

@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib as mpl
 import matplotlib.pyplot as plt
@@ -28,6 +28,9 @@ from matplotlib import animation as mpl_animation
 from matplotlib.figure import Figure
 
 from course_lib.sim.render import Camera
+
+if TYPE_CHECKING:
+    from course_lib.lr.cell import JacoCell
 from course_lib.vision import blobs, colour
 
 MAX_BYTES = 2_000_000  # a clip's HTML above this raises: lower max_frames, the size or dpi
@@ -153,12 +156,13 @@ class Clip:
     def save(self, path: str | Path) -> Path:
         """Write the clip as ``.gif`` (Pillow) or ``.mp4`` (needs ffmpeg on the PATH)."""
         path = Path(path)
+        # matplotlib's stubs type fps as int; the writers take a float
         if path.suffix == ".gif":
-            writer: mpl_animation.AbstractMovieWriter = mpl_animation.PillowWriter(fps=self.fps)
+            writer: mpl_animation.AbstractMovieWriter = mpl_animation.PillowWriter(fps=self.fps)  # type: ignore[arg-type]
         elif path.suffix == ".mp4":
             if not mpl_animation.writers.is_available("ffmpeg"):
                 raise RuntimeError("writing .mp4 needs ffmpeg (Debian: apt install ffmpeg)")
-            writer = mpl_animation.FFMpegWriter(fps=self.fps)
+            writer = mpl_animation.FFMpegWriter(fps=self.fps)  # type: ignore[arg-type]
         else:
             raise ValueError(f"path must end in .gif or .mp4, got {path.name!r}")
         self.animation.save(path, writer=writer)
@@ -171,7 +175,7 @@ def animate(
     n_frames: int,
     fps: float = 8.0,
     max_bytes: int = MAX_BYTES,
-    frames: Sequence[int] | None = None,
+    frames: Sequence[int] | np.ndarray | None = None,
 ) -> Clip:
     """Encode ``update(0) … update(n_frames − 1)`` of ``fig`` as a looping JS player.
 
@@ -193,10 +197,10 @@ def animate(
     canvas = fig.canvas
     # FuncAnimation redraws the canvas after each update and savefig draws it again for the
     # frame: skipping the first draw halves the cost
-    canvas.draw_idle = lambda *args, **kwargs: None
+    canvas.draw_idle = lambda *args, **kwargs: None  # type: ignore[method-assign]
     try:
         with mpl.rc_context({"animation.frame_format": "jpeg", "animation.embed_limit": 50.0}):
-            html = anim.to_jshtml(fps=fps, default_mode="loop")
+            html = anim.to_jshtml(fps=fps, default_mode="loop")  # type: ignore[arg-type]
     finally:
         del canvas.draw_idle
         plt.close(fig)
@@ -257,7 +261,7 @@ def _render(recording: Recorder, views: Sequence[CameraView], shown: np.ndarray)
     model = recording.model
     data = mujoco.MjData(model)
     cams = [Camera(model, v.camera, v.width, v.height) for v in views]
-    images = [[] for _ in views]
+    images: list[list[np.ndarray]] = [[] for _ in views]
     found: list[list[np.ndarray | None]] = [[] for _ in views]
     try:
         for i in shown:
@@ -361,8 +365,8 @@ def animate_run(
     )
     axes = axes[0]
     artists = []
-    for ax, v, imgs, feats in zip(axes, views, images, found, strict=False):
-        im, dots = _camera_panel(ax, v, imgs[0], feats[0])
+    for ax, view, imgs, feats in zip(axes, views, images, found, strict=False):
+        im, dots = _camera_panel(ax, view, imgs[0], feats[0])
         artists.append((im, dots, imgs, feats))
     markers = []
     for ax, c, y in zip(axes[len(views) :], curves, series, strict=True):
@@ -436,7 +440,7 @@ def wh_views(cell: Any, s_goal: np.ndarray | None = None, scene: int = 220) -> l
 
 
 def jaco_views(
-    cell: Any, scene: str = "overview", table: bool = False, size: int = 220
+    cell: JacoCell, scene: str = "overview", table: bool = False, size: int = 220
 ) -> list[CameraView]:
     """The Jaco cell's ``scene`` camera, its hand camera (as the SRC sees it, bowl marked) and,
     with ``table``, the table camera."""

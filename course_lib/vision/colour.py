@@ -73,8 +73,8 @@ def mask(image: np.ndarray, colour: ColourRange = BOWL) -> np.ndarray:
     s, v = colour.saturation_min, colour.value_min
     if lo <= hi:
         return cv2.inRange(hsv, (lo, s, v), (hi, 255, 255))
-    return cv2.inRange(hsv, (lo, s, v), (179, 255, 255)) | cv2.inRange(
-        hsv, (0, s, v), (hi, 255, 255)
+    return cv2.bitwise_or(
+        cv2.inRange(hsv, (lo, s, v), (179, 255, 255)), cv2.inRange(hsv, (0, s, v), (hi, 255, 255))
     )
 
 
@@ -111,7 +111,7 @@ def detect(image: np.ndarray, colour: ColourRange = BOWL) -> Detection:
 def draw(image: np.ndarray, detection: Detection, radius: int = 3) -> np.ndarray:
     """A copy of ``image`` with the detected centre of gravity marked (a cross in green)."""
     out = _check_image(image).copy()
-    if detection.visible:
+    if detection.visible and detection.pixel is not None:
         u, v = np.round(detection.pixel).astype(int)
         cv2.drawMarker(out, (int(u), int(v)), (0, 255, 0), cv2.MARKER_CROSS, 2 * radius + 1, 1)
     return out

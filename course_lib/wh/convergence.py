@@ -207,7 +207,7 @@ def observed_rho_limit(
 
 def rho_sweep(
     learned: Learned1D,
-    rhos: Sequence[float],
+    rhos: Sequence[float] | np.ndarray,
     start: float,
     tol: float = 1e-6,
     max_steps: int = 3000,
@@ -224,7 +224,11 @@ def rho_sweep(
 
 
 def final_sensors(
-    mapping: Callable, world: m1.PanCamera, starts: Sequence[float], rho: float, **kwargs
+    mapping: Callable,
+    world: m1.PanCamera,
+    starts: Sequence[float] | np.ndarray,
+    rho: float,
+    **kwargs,
 ) -> tuple[np.ndarray, list[str]]:
     """Where each run from ``starts`` stops (sensor value) and why."""
     runs = [run_1d(mapping, world, float(x), rho, **kwargs) for x in starts]

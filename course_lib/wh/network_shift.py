@@ -10,6 +10,7 @@ import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -30,7 +31,7 @@ def shift_step_counts(
     max_steps: int = 3000,
     sensed_range: tuple | None = None,
     progress: bool = False,
-) -> dict[str, np.ndarray]:
+) -> dict[str, Any]:
     """Steps each shift needs for every (goal, start) pair; NaN where a run did not converge.
 
     ``goals`` are sensor vectors (G, n); ``starts`` positions (K, ·). Also returns the largest

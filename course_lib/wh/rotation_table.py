@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 from course_lib.wh.rotation_continuity import NEIGHBOURHOODS, PARAMETERISATIONS, ProbeConfig
 
@@ -48,7 +49,7 @@ def table_one(
     for name in probe:
         paper, paper_ok = PAPER_TABLE_I[name]
         ok = probe[name]["identity"] <= threshold
-        row = [PARAMETERISATIONS[name].label, paper]
+        row: list[Any] = [PARAMETERISATIONS[name].label, paper]
         row += [round(probe[name][nb], 1) for nb in NEIGHBOURHOODS]
         row += [round(errors[name][r], 2) for r in ranges]
         if near_relative is not None:

@@ -53,9 +53,9 @@ def _affine_cases() -> list[Case]:
         ("a rotation-like map", [[0.0, -0.3], [0.25, 0.0]], [0.0, 0.1]),
     ]:
         x = rng.uniform(-1, 1, (40, 2))
-        A, b = np.asarray(A), np.asarray(b)
-        y = x @ A.T + b
-        cases.append(Case((x, y), (A, b), label))
+        M, c = np.asarray(A), np.asarray(b)
+        y = x @ M.T + c
+        cases.append(Case((x, y), (M, c), label))
     return cases
 
 
