@@ -349,7 +349,7 @@ class AttemptJob:
 
 
 def run_job(
-    cell: Any, model: long_range.LongRangeController, src: Any, job: AttemptJob
+    cell: Any, model: long_range.LongRangeController | None, src: Any, job: AttemptJob
 ) -> combined.Attempt:
     """Reset the cell to the job's start (camera turned if asked, and turned back), run it."""
     path = job.bowl if isinstance(job.bowl, combined.Turntable) else None
@@ -359,6 +359,8 @@ def run_job(
         cell.reset(tool_xyz=job.start, bowl_xy=path(0.0) if path else job.bowl)
         if job.oracle:
             return combined.run_oracle(cell, rim_grasp_point, closing_delay=descent_time)
+        if model is None:
+            raise ValueError("a combined-system attempt needs an LRC (None only for the oracle)")
         see = None
         if job.observer is not None:
             see = job.observer(np.random.default_rng(list(job.noise_seed)))
@@ -378,7 +380,7 @@ def run_job(
 
 def run_jobs(
     cell: Any,
-    model: long_range.LongRangeController,
+    model: long_range.LongRangeController | None,
     short: ShortRange,
     jobs: list[AttemptJob],
     desc: str = "attempts",

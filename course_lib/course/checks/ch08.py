@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -225,7 +226,7 @@ def hand_over(cell, lrc_target, src_action, should_grasp, max_frames=200, lost_f
     return "timeout", modes
 
 
-SCENARIOS = {
+SCENARIOS: dict[str, dict[str, Any]] = {
     "nominal: LRC, then the SRC grasps": dict(tool=(0.12, 0.06), bowl=(-0.05, 0.02)),
     "the bowl is kicked away while the SRC acts": dict(
         tool=(0.12, 0.06), bowl=(-0.05, 0.02), jumps={12: (-0.17, 0.09)}
