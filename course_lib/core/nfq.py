@@ -25,13 +25,16 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch
 
 from course_lib.core import artifacts, fused_rprop
 from course_lib.core.nets import RpropConfig, mlp
+
+if TYPE_CHECKING:
+    import gymnasium as gym
 
 CONTINUE, GOAL, FAILURE = 0, 1, 2  # what a transition's successor state s' is
 
@@ -431,7 +434,7 @@ class Episode:
 
 
 def run_episode(
-    env: Any,
+    env: gym.Env,
     policy: Callable[[np.ndarray], int],
     seed: int | None = None,
     max_steps: int = 100,
@@ -440,7 +443,8 @@ def run_episode(
     """Run one episode of a Gymnasium environment; cost = −reward."""
     obs, _ = env.reset(seed=seed)
     rows: list[tuple] = []
-    outcome, total, info = CONTINUE, 0.0, {}
+    outcome, total = CONTINUE, 0.0
+    info: dict[str, Any] = {}
     for _ in range(max_steps):
         obs = np.asarray(obs, dtype=np.float64)
         a = int(policy(obs))
@@ -467,7 +471,7 @@ class TrainingResult:
 
 
 def train(
-    env: Any,
+    env: gym.Env,
     learner: NFQ,
     seed: int = 0,
     classify: Callable[[bool, dict], int] = outcome_from_info,

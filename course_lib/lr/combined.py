@@ -37,6 +37,7 @@ from numpy.typing import ArrayLike
 from course_lib.core import validate
 from course_lib.lr.activation import ACTIVATION, in_activation_area
 from course_lib.lr.long_range import LongRangeController
+from course_lib.lr.types import Cell, HandObservation
 
 SRC = "src"
 LRC = "lrc"
@@ -78,13 +79,13 @@ class ShortRangePolicy(Protocol):
     """What the combined system hands over to, e.g.
     :class:`course_lib.lr.short_range.ShortRangeController`."""
 
-    def __call__(self, observation: Any, /) -> np.ndarray:
+    def __call__(self, observation: HandObservation, /) -> np.ndarray:
         """The action in {−1, 0, 1}³ for this control period."""
 
-    def should_grasp(self, observation: Any, /) -> bool:
+    def should_grasp(self, observation: HandObservation, /) -> bool:
         """Close the fingers now: the one owner of this decision (σ ≥ θ, LR §VI-A)."""
 
-    def sigma(self, observation: Any, /) -> float | None:
+    def sigma(self, observation: HandObservation, /) -> float | None:
         """σ(ι^H) for the record (None where the hand camera does not see the object)."""
 
 
@@ -121,7 +122,7 @@ BowlPath = Callable[[float], np.ndarray]  # s since the start → bowl (x, y)
 
 
 def run_attempt(
-    cell: Any,
+    cell: Cell,
     lrc: LongRangeController,
     src: ShortRangePolicy,
     config: CombinedConfig = CombinedConfig(),
@@ -222,7 +223,7 @@ def run_attempt(
 
 
 def run_oracle(
-    cell: Any,
+    cell: Cell,
     grasp_point: Callable[[Any], np.ndarray],
     config: CombinedConfig = CombinedConfig(),
     bowl_path: BowlPath | None = None,
@@ -303,7 +304,7 @@ def error_axes(n_directions: int) -> np.ndarray:
     return np.column_stack([np.cos(phi), np.sin(phi), np.zeros(n_directions)])
 
 
-def rotate_table_camera(cell: Any, axis: np.ndarray, degrees: float) -> None:
+def rotate_table_camera(cell: Cell, axis: np.ndarray, degrees: float) -> None:
     """Turn the cell's table camera by ``degrees`` about an ``axis`` in its own frame.
 
     The rotation is split exactly into intrinsic X-Y-Z Euler angles (SciPy) and applied through
@@ -341,7 +342,7 @@ class ImageNoise:
         """An observation → observation map drawing its noise from ``rng``."""
         import dataclasses
 
-        def see(obs: Any) -> Any:
+        def see(obs: Any) -> Any:  # the cell's observation dataclass
             changes = {}
             for name in self.cameras:
                 point = getattr(obs, name)

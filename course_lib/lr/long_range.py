@@ -31,6 +31,7 @@ import torch
 from course_lib.core import artifacts, nets, validate
 from course_lib.core.bisection import bisect
 from course_lib.lr.activation import ACTIVATION, hand_distance
+from course_lib.lr.types import Cell, HandObservation
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,7 @@ class Pairs:
 
 
 def collect_pairs(
-    cell: Any, config: LRCConfig = LRCConfig(), n: int | None = None, progress=None
+    cell: Cell, config: LRCConfig = LRCConfig(), n: int | None = None, progress=None
 ) -> Pairs:
     """Carry the bowl along the sweep path and record (ι^T, τ_xy) every control period (LR §VII).
 
@@ -280,7 +281,7 @@ def worst_direction(J: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def activation_extent(
-    cell: Any,
+    cell: Cell,
     height: float = 0.10,
     limit: float = ACTIVATION,
     reach: tuple[float, float] = (0.15, 0.10),
@@ -329,7 +330,9 @@ class MoveResult:
     trace: list = field(default_factory=list)  # tool positions (3,) per frame
 
 
-def lrc_command(cell: Any, lrc: LongRangeController, obs: Any) -> tuple[Any, np.ndarray | None]:
+def lrc_command(
+    cell: Cell, lrc: LongRangeController, obs: HandObservation
+) -> tuple[Any, np.ndarray | None]:
     """One LRC frame: re-evaluate the target from this frame's table point and move one period.
 
     A frame without a table-camera detection is a sensor fault: the arm holds still for that
@@ -343,7 +346,7 @@ def lrc_command(cell: Any, lrc: LongRangeController, obs: Any) -> tuple[Any, np.
 
 
 def run_lrc_move(
-    cell: Any,
+    cell: Cell,
     lrc: LongRangeController,
     on_frame: Callable[[Any], None] | None = None,
 ) -> MoveResult:
@@ -368,7 +371,7 @@ def run_lrc_move(
 
 
 def evaluate_lrc(
-    cell: Any,
+    cell: Cell,
     lrc: LongRangeController,
     bowl_xy: np.ndarray,
     start_xyz: np.ndarray,

@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from course_lib.core import nfq
+from course_lib.lr.types import Cell
 
 A_Z_COLOURS = ListedColormap(["tab:blue", "black", "tab:red"])  # a_z = −1, 0, +1
 
@@ -65,7 +66,7 @@ def policy_map(q: nfq.GreedyQ, base_angle: float, height: float, n: int = 15) ->
     )
 
 
-def image_motion(cell: Any, bowl_xy: Sequence[float], height: float) -> tuple[float, np.ndarray]:
+def image_motion(cell: Cell, bowl_xy: Sequence[float], height: float) -> tuple[float, np.ndarray]:
     """θ0 above the bowl at ``height`` and the hand image's motion per unit (a_x, a_y): a 2 × 2
     Jacobian from one control period along x and one along y, each from a fresh reset."""
     tool = (float(bowl_xy[0]), float(bowl_xy[1]), float(height))

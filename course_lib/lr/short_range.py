@@ -26,13 +26,14 @@ from course_lib.core import nfq, paths, validate
 from course_lib.lr.activation import ACTIVATION, in_activation_area
 from course_lib.lr.env import JacoGraspEnv, PredictorCost
 from course_lib.lr.success import SuccessPredictor, load_predictor
+from course_lib.lr.types import Cell, HandObservation
 
 POLICY_PATH = paths.DATA / "lr_src_policy.npz"
 PREDICTOR_PATH = paths.DATA / "lr_predictor.npz"
 OUTCOMES = ("grasped", "dropped", "lost", "timeout")  # how an SRC run can end
 
 
-def state_bounds(cell: Any) -> tuple[np.ndarray, np.ndarray]:
+def state_bounds(cell: Cell) -> tuple[np.ndarray, np.ndarray]:
     """Fixed [low, high] per SRC state component (ι_x, ι_y, θ0, τ_z, v_x, v_y) for the Q-MLP's
     input scaling: the image's [−1, 1]; θ0 as measured at the corners of the tool's travel
     limits, ±0.1 rad; the area's heights; ±2 × the tool speed."""
@@ -61,20 +62,20 @@ class ShortRangeController:
         """The predictor's τ_z range (m) where σ's verdict counts, or None."""
         return self.predictor.heights
 
-    def action_index(self, observation: Any) -> int:
+    def action_index(self, observation: HandObservation) -> int:
         """argmin_b Q(s, b) (LR §V) on s = ``observation.src_state()``; ValueError if the bowl
         is not visible."""
         return int(self.q.greedy(observation.src_state())[0])
 
-    def __call__(self, observation: Any) -> np.ndarray:
+    def __call__(self, observation: HandObservation) -> np.ndarray:
         """The greedy direction (a_x, a_y, a_z) ∈ {−1, 0, 1}³ for ``JacoCell.step``."""
         return self.q.actions[self.action_index(observation)].astype(int)
 
-    def should_grasp(self, observation: Any) -> bool:
+    def should_grasp(self, observation: HandObservation) -> bool:
         """σ(ι_x^H, ι_y^H) ≥ θ: the predictor says closing the fingers now would succeed."""
         return self.predictor.grasp_now(observation)
 
-    def sigma(self, observation: Any) -> float | None:
+    def sigma(self, observation: HandObservation) -> float | None:
         """σ(ι^H) of the observation, None when the hand camera does not see the bowl."""
         if observation.hand is None:
             return None
@@ -109,7 +110,7 @@ class SRCRun:
 
 
 def run_src(
-    cell: Any,
+    cell: Cell,
     controller: ShortRangeController,
     tool_xyz: ArrayLike,
     bowl_xy: ArrayLike,
@@ -156,7 +157,7 @@ def train_src(
 
 
 def start_poses(
-    cell: Any,
+    cell: Cell,
     bowl_xy: Sequence[float],
     n: int,
     rng: np.random.Generator,
@@ -200,7 +201,7 @@ class Evaluation:
 
 
 def evaluate(
-    cell: Any,
+    cell: Cell,
     controller: ShortRangeController,
     starts: Sequence[tuple[ArrayLike, ArrayLike]],
     abort_on_failure: bool = False,

@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike
 
 from course_lib.core import artifacts, validate
 from course_lib.core.nets import RpropConfig, mlp, predict, train_rprop
+from course_lib.lr.types import Cell, HandObservation
 
 THETA = 0.95  # θ (LR §VI-A): σ ≥ θ counts as success
 STEP_COST = 0.01  # LR §VI-A: cost of a state below θ
@@ -155,7 +156,7 @@ class SuccessPredictor:
         check_heights(heights)
         self._heights = None if heights is None else (float(heights[0]), float(heights[1]))
 
-    def grasp_now(self, observation: Any) -> bool:
+    def grasp_now(self, observation: HandObservation) -> bool:
         """Close the fingers now? σ(ι^H) ≥ θ at a height where σ's verdict counts
         (:func:`is_goal`); False when the hand camera does not see the bowl."""
         if observation.hand is None:
@@ -319,7 +320,7 @@ def load_grasp_tests(path: str | Path) -> tuple[GraspTests, GraspTests, dict]:
 
 
 def collect_grasp_tests(
-    cell: Any,
+    cell: Cell,
     n: int,
     rng: np.random.Generator,
     window: Sequence[float] = (0.15, 0.12),

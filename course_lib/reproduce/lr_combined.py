@@ -34,6 +34,7 @@ import torch
 from course_lib.core import parallel, paths, seeding
 from course_lib.lr import combined, long_range
 from course_lib.lr.activation import ACTIVATION
+from course_lib.lr.types import Cell, HandObservation
 
 LRC_WEIGHTS = paths.DATA / "lrc_weights.npz"
 LRC_PAIRS = paths.DATA / "lrc_pairs.npz"
@@ -109,20 +110,20 @@ def _progress(items, desc: str, enabled: bool = True, **kwargs):
 STREAMS = {"heldout": 1, "lrc_starts": 2, "attempts": 3, "pursuit": 4, "camera": 5, "noise": 6}
 
 
-def random_starts(cell: Any, n: int, rng: np.random.Generator, z_min: float = 0.08) -> np.ndarray:
+def random_starts(cell: Cell, n: int, rng: np.random.Generator, z_min: float = 0.08) -> np.ndarray:
     """Tool starts uniform over the working area above ``z_min``, shape (n, 3) (LR §VIII)."""
     lo = np.array(cell.config.area_low, dtype=float)
     lo[2] = max(lo[2], z_min)
     return rng.uniform(lo, cell.config.area_high, (n, 3))
 
 
-def random_bowls(cell: Any, n: int, half_y: float, rng: np.random.Generator) -> np.ndarray:
+def random_bowls(cell: Cell, n: int, half_y: float, rng: np.random.Generator) -> np.ndarray:
     """Object positions: x over the cell's ±0.15 m, y within ±half_y, shape (n, 2)."""
     r = cell.config.bowl_range
     return np.column_stack([rng.uniform(-r, r, n), rng.uniform(-half_y, half_y, n)])
 
 
-def bowl_grid(cell: Any, protocol: Protocol) -> np.ndarray:
+def bowl_grid(cell: Cell, protocol: Protocol) -> np.ndarray:
     """The Fig. 6 grid of object positions, shape (nx·ny, 2)."""
     r = cell.config.bowl_range
     xs = np.linspace(-r, r, protocol.grid[0])
@@ -131,7 +132,7 @@ def bowl_grid(cell: Any, protocol: Protocol) -> np.ndarray:
 
 
 def heldout_pairs(
-    cell: Any, config: long_range.LRCConfig, n: int, rng: np.random.Generator
+    cell: Cell, config: long_range.LRCConfig, n: int, rng: np.random.Generator
 ) -> long_range.Pairs:
     """Pairs at random tool positions over the swept range (not on the sweep path), the bowl
     carried below the tool as in :func:`course_lib.lr.long_range.collect_pairs`."""
@@ -160,7 +161,7 @@ class ShortRange:
     files: dict = field(default_factory=dict)  # artifact name → sha256 (learned only)
 
 
-def rim_grasp_point(cell: Any, height: float = 0.10) -> np.ndarray:
+def rim_grasp_point(cell: Cell, height: float = 0.10) -> np.ndarray:
     """A tool position known to grasp the bowl where it is now (reads the true bowl position).
 
     The rim point 6 cm from the bowl's centre along the fingers' closing axis, on the side facing
@@ -184,23 +185,23 @@ def rim_grasp_point(cell: Any, height: float = 0.10) -> np.ndarray:
 class ScriptedSRC:
     """A stand-in SRC that steps towards :func:`rim_grasp_point` (it cheats: true positions)."""
 
-    def __init__(self, cell: Any):
+    def __init__(self, cell: Cell):
         self.cell = cell
 
-    def __call__(self, obs: Any) -> np.ndarray:
+    def __call__(self, obs: HandObservation) -> np.ndarray:
         err = rim_grasp_point(self.cell) - obs.tool
         return np.where(np.abs(err) > 0.0025, np.sign(err), 0).astype(int)
 
-    def should_grasp(self, obs: Any) -> bool:
+    def should_grasp(self, obs: HandObservation) -> bool:
         """Within 5 mm of the rim grasp point."""
         err = rim_grasp_point(self.cell)[:2] - self.cell.tool_position[:2]
         return bool(np.linalg.norm(err) < 0.005)
 
-    def sigma(self, obs: Any) -> float | None:
+    def sigma(self, obs: HandObservation) -> float | None:
         return float(self.should_grasp(obs))
 
 
-def scripted_short_range(cell: Any) -> ShortRange:
+def scripted_short_range(cell: Cell) -> ShortRange:
     """The scripted stand-in, for when no learned SRC is available."""
     return ShortRange(ScriptedSRC(cell), "scripted stand-in (reads the true bowl position)")
 
@@ -232,13 +233,13 @@ def _sha256(path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def short_range(cell: Any, root: Path | None = None) -> ShortRange:
+def short_range(cell: Cell, root: Path | None = None) -> ShortRange:
     """The learned SRC when Chapter 06's artifacts exist (see :func:`learned_short_range`),
     else the scripted stand-in."""
     return learned_short_range(root) or scripted_short_range(cell)
 
 
-def descent_time(cell: Any) -> float:
+def descent_time(cell: Cell) -> float:
     """Seconds the cell's grasp test spends descending from the current height before closing."""
     cfg = cell.config
     hop = cfg.grasp_speed * cfg.control_period
@@ -252,7 +253,7 @@ def descent_time(cell: Any) -> float:
 
 
 def train_and_evaluate_lrc(
-    cell: Any,
+    cell: Cell,
     protocol: Protocol = Protocol(),
     config: long_range.LRCConfig | None = None,
     seed: int = 0,
@@ -349,14 +350,21 @@ class AttemptJob:
 
 
 def run_job(
-    cell: Any, model: long_range.LongRangeController | None, src: Any, job: AttemptJob
+    cell: Cell,
+    model: long_range.LongRangeController | None,
+    src: combined.ShortRangePolicy,
+    job: AttemptJob,
 ) -> combined.Attempt:
     """Reset the cell to the job's start (camera turned if asked, and turned back), run it."""
     path = job.bowl if isinstance(job.bowl, combined.Turntable) else None
     if job.camera is not None:
         combined.rotate_table_camera(cell, *job.camera)
     try:
-        cell.reset(tool_xyz=job.start, bowl_xy=path(0.0) if path else job.bowl)
+        bowl = job.bowl
+        cell.reset(
+            tool_xyz=job.start,
+            bowl_xy=bowl(0.0) if isinstance(bowl, combined.Turntable) else bowl,
+        )
         if job.oracle:
             return combined.run_oracle(cell, rim_grasp_point, closing_delay=descent_time)
         if model is None:
@@ -379,7 +387,7 @@ def run_job(
 
 
 def run_jobs(
-    cell: Any,
+    cell: Cell,
     model: long_range.LongRangeController | None,
     short: ShortRange,
     jobs: list[AttemptJob],
@@ -430,7 +438,7 @@ def _bowl_points(bowls) -> list:
 
 
 def grasp_attempts(
-    cell: Any,
+    cell: Cell,
     model: long_range.LongRangeController,
     short: ShortRange,
     starts: np.ndarray,
@@ -477,7 +485,11 @@ def attempt_jobs(
 
 
 def oracle_attempts(
-    cell: Any, starts: np.ndarray, bowls: np.ndarray, progress: bool = True, workers: int | None = 1
+    cell: Cell,
+    starts: np.ndarray,
+    bowls: np.ndarray,
+    progress: bool = True,
+    workers: int | None = 1,
 ) -> list[combined.Attempt]:
     """The scripted oracle from the same starts and object positions."""
     jobs = attempt_jobs(starts, bowls, oracle=True)
@@ -485,7 +497,7 @@ def oracle_attempts(
 
 
 def combined_experiments(
-    cell: Any,
+    cell: Cell,
     model: long_range.LongRangeController,
     short: ShortRange,
     protocol: Protocol,

@@ -32,6 +32,7 @@ import numpy as np
 from course_lib.core import paths, seeding, validate
 from course_lib.lr import combined, long_range
 from course_lib.lr.activation import ACTIVATION, in_activation_area
+from course_lib.lr.types import Cell
 from course_lib.reproduce import lr_combined as lrx
 
 RESULTS = paths.DATA / "lr_probes.json"
@@ -109,7 +110,7 @@ def directions(n: int) -> np.ndarray:
 
 
 def activation_radius(
-    cell: Any,
+    cell: Cell,
     bowl_xy: tuple[float, float] = (0.0, 0.0),
     n_directions: int = 8,
     height: float = 0.10,
@@ -140,7 +141,7 @@ def activation_radius(
     return out
 
 
-def _fig6(cell: Any, model: Any, grid: np.ndarray, starts: np.ndarray) -> dict:
+def _fig6(cell: Cell, model: Any, grid: np.ndarray, starts: np.ndarray) -> dict:
     """LR Fig. 6's measurement for one (possibly perturbed) LRC over ``grid``."""
     moves = long_range.evaluate_lrc(cell, model, grid, starts)
     d = np.array([m.hand_distance for m in moves])
@@ -187,7 +188,7 @@ class _LRCs:
         return self.cache[n, draw]
 
 
-def fig6_probes(cell: Any, lrcs: _LRCs, protocol: ProbeProtocol, streams: seeding.Streams) -> dict:
+def fig6_probes(cell: Cell, lrcs: _LRCs, protocol: ProbeProtocol, streams: seeding.Streams) -> dict:
     """Fig. 6 over the probe grid: the committed-size LRC biased, and LRCs on fewer pairs."""
     p = protocol
     grid = lrx.bowl_grid(cell, lrx.Protocol(grid=p.grid, grid_y=p.grid_y))
@@ -299,7 +300,7 @@ def sign_test(a: list, b: list) -> dict:
 
 
 def handover_probe(
-    cell: Any,
+    cell: Cell,
     lrcs: _LRCs,
     short: lrx.ShortRange,
     protocol: ProbeProtocol,
