@@ -235,7 +235,7 @@ _STEP_FIGURES = ("converged_fraction", "image_error_px_step", "range_error_mm_st
 def _seed_figures(summary: dict, figures: dict) -> dict[str, tuple[dict, dict, dict]]:
     """Label → the per-seed values of (converged fraction, image error, range error) after
     ``report_step`` steps, for every method and ablation the summary holds, in Table II's order."""
-    paths = {
+    paths: dict[str, tuple[str, ...]] = {
         "mlp_output_shift": ("converged_fraction", "image_error_px_mean", "range_error_mm_mean")
     }
     names = {**method_names(figures), **ABLATIONS}
