@@ -88,7 +88,8 @@ def test_one_run_keeps_each_budget_and_evaluates_like_the_src(task, predictor):
     w60, w150 = (torch.cat([p.flatten() for p in run.q_nets[n].parameters()]) for n in (60, 152))
     assert not torch.equal(w60, w150)
 
-    src = dqn_baseline.controller(run, 152, scaling, predictor, HEIGHTS)
+    assert predictor.heights == HEIGHTS  # the gate stored with the committed σ
+    src = dqn_baseline.controller(run, 152, scaling, predictor)
     obs = base.cell.reset(tool_xyz=(0.0, 0.0, 0.1), bowl_xy=(0.0, 0.0))
     with torch.no_grad():
         q = run.q_nets[152](torch.as_tensor(scaling(obs.src_state())[None]))[0].numpy()
@@ -98,7 +99,7 @@ def test_one_run_keeps_each_budget_and_evaluates_like_the_src(task, predictor):
     assert len(ev.runs) == 2 and {r.outcome for r in ev.runs} <= set(short_range.OUTCOMES)
     assert ev.rate == sum(r.outcome == "grasped" for r in ev.runs) / 2
     with pytest.raises(ValueError, match="budget"):
-        dqn_baseline.controller(run, 100, scaling, predictor, HEIGHTS)
+        dqn_baseline.controller(run, 100, scaling, predictor)
 
 
 def test_nfq_budget_is_the_median_robot_time_over_nfq_s_seeds():

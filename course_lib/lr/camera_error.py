@@ -92,7 +92,15 @@ def plot_tilts(
             color="C2" if ok else "C3", alpha=0.2, label="activation area",
         )  # fmt: skip
         top.add_patch(box)
-        top.add_patch(plt.Circle((float(bowl[0]), float(bowl[1])), 100 * bowl_radius, fill=False, color="C1", label="bowl"))
+        top.add_patch(
+            plt.Circle(
+                (float(bowl[0]), float(bowl[1])),
+                100 * bowl_radius,
+                fill=False,
+                color="C1",
+                label="bowl",
+            )
+        )
         top.plot(*100 * t.target_before, "ko", ms=4, label="target, untilted")
         top.plot(*100 * t.target_after, "C3x", ms=8, mew=2, label="target, tilted")
         shift = 100 * np.linalg.norm(t.target_after - t.target_before)

@@ -172,7 +172,9 @@ def _snapshots(budgets: Sequence[int], nets: dict, outcomes: dict, progress, at_
                 if done:
                     self.ended[info.get("outcome", "unknown")] += 1
             if self.num_timesteps in budgets:
-                nets[self.num_timesteps] = copy.deepcopy(self.model.q_net).eval()
+                # the model is SB3's DQN (BaseCallback types it as its BaseAlgorithm)
+                q_net = self.model.q_net  # type: ignore[attr-defined]
+                nets[self.num_timesteps] = copy.deepcopy(q_net).eval()
                 outcomes[self.num_timesteps] = dict(self.ended)
                 if at_budget is not None:
                     t, c = time.perf_counter(), time.process_time()
@@ -211,7 +213,7 @@ def train_dqn(
     if explore > total:
         raise ValueError(f"exploration_steps must be ≤ the largest budget {total}, got {explore}")
     torch.set_num_threads(config.threads)
-    kwargs = {"exploration_fraction": explore / total}
+    kwargs: dict[str, Any] = {"exploration_fraction": explore / total}
     model = DQN("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs)
     nets: dict[int, torch.nn.Module] = {}
     outcomes: dict[int, dict[str, int]] = {}
@@ -219,16 +221,17 @@ def train_dqn(
     callback = _snapshots(budgets, nets, outcomes, progress, at_budget)
     model.learn(total, callback=callback)
     wall, cpu = np.array([time.perf_counter() - t0, time.process_time() - c0]) - callback.hook_s
-    period = env.unwrapped.config.control_period
-    hyper = {**kwargs, "exploration_steps": explore, "max_steps": env.unwrapped.max_steps}
+    base: Any = env.unwrapped  # the JacoGraspEnv inside the wrappers
+    period = base.config.control_period
+    hyper = {**kwargs, "exploration_steps": explore, "max_steps": base.max_steps}
     return DQNRun(budgets, nets, outcomes, period, float(wall), float(cpu), hyper)
 
 
 def controller(
-    run: DQNRun, budget: int, scaling: StateScaling, predictor: SuccessPredictor, heights=None
+    run: DQNRun, budget: int, scaling: StateScaling, predictor: SuccessPredictor
 ) -> short_range.ShortRangeController:
-    """The SRC acting greedily on the run's Q-network at ``budget``, grasping at σ ≥ θ (as the
-    NFQ SRC does, with the same height gate)."""
+    """The SRC acting greedily on the run's Q-network at ``budget``, grasping when the predictor
+    says so (σ ≥ θ within its height gate, as the NFQ SRC does)."""
     if budget not in run.q_nets:
         raise ValueError(f"budget: no Q-network kept at {budget}; kept: {sorted(run.q_nets)}")
-    return short_range.ShortRangeController(DQNQ(run.q_nets[budget], scaling), predictor, heights)
+    return short_range.ShortRangeController(DQNQ(run.q_nets[budget], scaling), predictor)

@@ -293,8 +293,8 @@ class GraspTests:
     def extend(self, other: GraspTests) -> GraspTests:
         """These tests followed by ``other``'s."""
         names = ("points", "success", "tool", "bowl", "lift")
-        arrays = (np.concatenate([getattr(self, k), getattr(other, k)]) for k in names)
-        return GraspTests(*arrays, sim_time=self.sim_time + other.sim_time)
+        arrays = {k: np.concatenate([getattr(self, k), getattr(other, k)]) for k in names}
+        return GraspTests(**arrays, sim_time=self.sim_time + other.sim_time)
 
     @classmethod
     def from_arrays(cls, f: Any, prefix: str = "") -> GraspTests:

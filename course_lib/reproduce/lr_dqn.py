@@ -28,6 +28,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import stable_baselines3
@@ -149,10 +150,11 @@ def run(seed: int, report: Report, protocol: DQNProtocol = DQNProtocol()) -> dic
     else:
         predictor = success.load_predictor(short_range.PREDICTOR_PATH)
     gate = p.src.heights if p.src.gate_heights else None
+    predictor.heights = gate  # σ's verdict counts at the SRC protocol's heights
     env, base, scaling = dqn_baseline.make_env(predictor, gate, p.src.nfq.max_steps)
     config = dqn_baseline.DQNConfig(round(p.exploration * budget), p.threads)
     starts = final_starts(cell, seed, p.src)
-    figures = {
+    figures: dict[str, Any] = {
         "seed": seed,
         "nfq_budget_transitions": budget,
         "budget_transitions": budgets,
@@ -173,7 +175,7 @@ def run(seed: int, report: Report, protocol: DQNProtocol = DQNProtocol()) -> dic
 
     def evaluate(n: int, q_net, episodes: dict) -> None:  # each kept network at once
         t, c = time.perf_counter(), time.process_time()
-        src = short_range.ShortRangeController(dqn_baseline.DQNQ(q_net, scaling), predictor, gate)
+        src = short_range.ShortRangeController(dqn_baseline.DQNQ(q_net, scaling), predictor)
         ev = short_range.evaluate(cell, src, starts)
         spent["wall"] += time.perf_counter() - t
         spent["cpu"] += time.process_time() - c

@@ -196,7 +196,7 @@ def median_interval(values: Sequence[float], seed: int = 0) -> tuple[float, floa
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
-def summarise(values: Mapping[int, float | None]) -> dict:
+def summarise(values: Mapping[Any, float | None]) -> dict:
     """Median, min, max and the bootstrap interval of per-seed values (None: missing)."""
     got = {s: v for s, v in values.items() if v is not None}
     x = list(got.values())
