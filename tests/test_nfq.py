@@ -61,16 +61,13 @@ def value_iteration(t: nfq.Transitions, sweeps: int = 100) -> np.ndarray:
     return q
 
 
-def test_tiny_mdp_recovers_the_optimal_policy():
-    """With the paper's settings (2×20, 300 Rprop epochs, Δ0 0.1) NFQ's greedy policy becomes
-    optimal; as LR §VI-C expects, it then fluctuates around the optimum, so we judge the last
-    10 of 30 iterations as the paper judges its last 10 policies: the best is optimal in every
-    state, and none errs in more than 2 of the 20 states."""
+def tiny_mdp_wrong_states(config: nfq.NFQConfig) -> list[int]:
+    """States where NFQ's greedy policy is not optimal, after each of iterations 21–30."""
     t = grid_transitions()
     q_star = value_iteration(t)
     states = np.unique(t.states, axis=0)
     v_star = np.array([q_star[(t.states == s).all(1)].min() for s in states])
-    learner = nfq.NFQ(nfq.one_hot_actions(4), [0, 0], [H - 1, W - 1])
+    learner = nfq.NFQ(nfq.one_hot_actions(4), [0, 0], [H - 1, W - 1], config)
     wrong_states = []
     for k in range(30):
         learner.update(t)
@@ -81,7 +78,20 @@ def test_tiny_mdp_recovers_the_optimal_policy():
         ]
         if k >= 20:
             wrong_states.append(int(np.sum(np.array(regret) > 1e-9)))
-    assert min(wrong_states) == 0 and max(wrong_states) <= 2, wrong_states
+    return wrong_states
+
+
+def test_tiny_mdp_recovers_the_optimal_policy_at_most_seeds():
+    """With the paper's settings (2×20, 300 Rprop epochs, Δ0 0.1) NFQ's greedy policy becomes
+    optimal; as LR §VI-C expects, it then fluctuates around the optimum, so we judge the last
+    10 of 30 iterations as the paper judges its last 10 policies: the best is optimal in every
+    state, and none errs in more than 2 of the 20 states. A claim over seeds, not one seed's
+    bits: it holds at ≥ 5 of seeds 0–9 (measured with two builds of the fused kernel under the
+    MKL kernels default, AVX512, AVX2 and SSE4_2: 6 to 10 of 10; which seeds fail moves with the
+    last bits). A learner that does not bootstrap (γ = 0.001) reaches no seed."""
+    runs = [tiny_mdp_wrong_states(nfq.NFQConfig(seed=seed)) for seed in range(10)]
+    good = [min(w) == 0 and max(w) <= 2 for w in runs]
+    assert sum(good) >= 5, runs
 
 
 def test_value_iteration_reference_is_right():
@@ -350,8 +360,8 @@ def test_hand_written_backprop_matches_autograd_rprop(
 
 
 def test_the_fused_kernel_leaves_the_process_subnormal_floats():
-    """The kernel is compiled with -ffast-math but linked without it: a library linked with it
-    sets flush-to-zero for the whole process, and a kernel may not change it around a fit."""
+    """The kernel is linked without compiler flags: a library linked with -ffast-math sets
+    flush-to-zero for the whole process, and a kernel may not change it around a fit."""
     lib = fused_rprop.library()
     if lib is None:
         pytest.skip("no working C compiler here: the fused kernel is not built")

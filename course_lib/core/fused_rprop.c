@@ -9,6 +9,11 @@
    of subnormal ones, each of which costs a microcode assist (a 14k-pattern fit on random
    targets: 1.07 -> 0.39 s). Flushing subnormals to zero instead would change the fit: a tiny
    gradient's sign counts (measured: the 1-D reach test's seeds 0 and 3 fell from 1.0 to 0.6).
+   The sigmoid is written out in vectors (sigmoid_rows), inline, instead of a call to libm's
+   vector expf and a division per 16 units. Saturated units whose activation is a subnormal
+   float (z < -87) still cost an assist in each vector product they enter; clamping them to
+   the smallest normal float would avoid that but changes the inputs of the gradient sums, as
+   flush-to-zero does.
    The optimiser is torch.optim.Rprop's step (iRprop-). Built and loaded by fused_rprop.py;
    tests/test_nfq.py checks it against autograd and torch.optim.Rprop. */
 #include <math.h>
@@ -23,11 +28,33 @@ typedef float vf __attribute__((vector_size(64)));
 
 static inline int pad4(int n) { return (n + 3) & ~3; }
 
+typedef int vi __attribute__((vector_size(64)));
+
+static inline vf pick(vi mask, vf a, vf b) { return (vf)(((vi)a & mask) | ((vi)b & ~mask)); }
+
+/* 1 / (1 + e^t), t = -z, in vectors: e^t as Cephes' expf, t = n ln2 + r, e^r by its
+   polynomial on |r| <= ln2/2, 2^n written into the exponent bits: within 2 ulp of the
+   double-precision sigmoid for z in [-88, 110], as libm's expf and a division (-ffast-math,
+   which the build does not use, would reassociate the reduction: 6 ulp).
+   t <= 88 keeps e^t finite; t >= -17 changes nothing (1 + e^-17 rounds to 1) and keeps e^t
+   normal, so no subnormal intermediate costs a microcode assist. */
 static void sigmoid_rows(float *restrict z, int count) {
-    for (int i = 0; i < count; i++) {
-        float t = -z[i];
-        t = t > 88.0f ? 88.0f : (t < -88.0f ? -88.0f : t); /* expf stays finite */
-        z[i] = 1.0f / (1.0f + expf(t));
+    const vf hi = (vf){} + 88.0f, lo = (vf){} - 17.0f;
+    for (int i = 0; i < count; i += V) {
+        vf t = -*(vf *)(z + i);
+        t = pick(t > hi, hi, t);
+        t = pick(t < lo, lo, t);
+        vi biased = __builtin_convertvector(t * 1.44269504088896341f + 127.5f, vi); /* n + 127 */
+        vf n = __builtin_convertvector(biased - 127, vf);
+        vf r = t - n * 0.693359375f;
+        r = r - n * -2.12194440e-4f;
+        vf p = r * 1.9875691500e-4f + 1.3981999507e-3f;
+        p = p * r + 8.3334519073e-3f;
+        p = p * r + 4.1665795894e-2f;
+        p = p * r + 1.6666665459e-1f;
+        p = p * r + 5.0000001201e-1f;
+        vf e = (p * r * r + r + 1.0f) * (vf)(biased << 23);
+        *(vf *)(z + i) = 1.0f / (1.0f + e);
     }
 }
 

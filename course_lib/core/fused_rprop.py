@@ -28,11 +28,13 @@ from pathlib import Path
 import numpy as np
 
 SOURCE = Path(__file__).with_name("fused_rprop.c")
-# tried in order; the first that compiles is kept (-mprefer-vector-width: x86 compilers only)
+# tried in order; the first that compiles is kept (-mprefer-vector-width: x86 compilers only).
+# No -ffast-math: the kernel's vectors are written out, and the exponential's range reduction
+# must not be reassociated.
 FLAGS = (
-    ["-O3", "-march=native", "-mprefer-vector-width=512", "-ffast-math"],
-    ["-O3", "-march=native", "-ffast-math"],
-    ["-O3", "-ffast-math"],
+    ["-O3", "-march=native", "-mprefer-vector-width=512"],
+    ["-O3", "-march=native"],
+    ["-O3"],
 )
 BUILD = "compile, then link without the flags"  # part of the cache key
 _F = ctypes.POINTER(ctypes.c_float)
@@ -68,7 +70,8 @@ def _build(compiler: str) -> Path | None:
         with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
             obj, out = Path(tmp) / "fused_rprop.o", Path(tmp) / target.name
             # compiled with the flags, linked without: a library linked with -ffast-math would
-            # set flush-to-zero for the whole process (crtfastmath) and change torch's numbers
+            # set flush-to-zero for the whole process (crtfastmath) and change torch's numbers,
+            # so no flag reaches the link
             steps = (
                 [compiler, *flags, "-fPIC", "-c", str(SOURCE), "-o", str(obj)],
                 [compiler, "-shared", str(obj), "-o", str(out), "-lm"],
