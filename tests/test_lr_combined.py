@@ -47,7 +47,7 @@ def test_first_committed_attempts_replay(cell, model, saved):
     short = lrx.short_range(cell)
     stale = "committed results were made with another SRC: run reproduce lr-combined"
     assert short.kind == saved["short_range"] and short.files == saved["short_range_sha256"], stale
-    p = lrx.Protocol(
+    p = lrx.EvaluationProtocol(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in saved["protocol"].items()}
     )
     rng = seeding.Streams(saved["seed"], lrx.STREAMS).rng("attempts")

@@ -54,7 +54,7 @@ class ProbeProtocol:
     """Sizes of the probes (ours; LR test neither a worse LRC nor the hand-over rule)."""
 
     grid: tuple[int, int] = (5, 3)  # bowl positions x × y of each probe's Fig. 6 (15)
-    grid_y: float = 0.08  # m: as the full Fig. 6 (lr_combined.Protocol.grid_y)
+    grid_y: float = 0.08  # m: as the full Fig. 6 (lr_combined.EvaluationProtocol.grid_y)
     biases: tuple[float, ...] = (0.0, 0.04, 0.08, 0.12, 0.16, 0.20)  # m: LRC bias
     bias_directions: int = 8  # fixed bias directions, every 360°/n
     train_sizes: tuple[int, ...] = (758, 200, 50, 20, 10, 5)  # LRC training pairs (LR: 758)
@@ -64,8 +64,8 @@ class ProbeProtocol:
     attempts: int = 20  # hand-over: paired attempts per replicate and condition
     handover_bias: float = 0.18  # m: beyond the activation area's 13–16 cm
     table_noise: float = 0.3  # normalised image units of table-camera jitter (σ)
-    bowl_y: float = 0.05  # m, as lr_combined.Protocol.bowl_y
-    start_z_min: float = 0.08  # m, as lr_combined.Protocol.start_z_min
+    bowl_y: float = 0.05  # m, as lr_combined.EvaluationProtocol.bowl_y
+    start_z_min: float = 0.08  # m, as lr_combined.EvaluationProtocol.start_z_min
 
     def __post_init__(self) -> None:
         if len(self.grid) != 2:
@@ -191,7 +191,7 @@ class _LRCs:
 def fig6_probes(cell: Cell, lrcs: _LRCs, protocol: ProbeProtocol, streams: seeding.Streams) -> dict:
     """Fig. 6 over the probe grid: the committed-size LRC biased, and LRCs on fewer pairs."""
     p = protocol
-    grid = lrx.bowl_grid(cell, lrx.Protocol(grid=p.grid, grid_y=p.grid_y))
+    grid = lrx.bowl_grid(cell, lrx.EvaluationProtocol(grid=p.grid, grid_y=p.grid_y))
     starts = lrx.random_starts(cell, len(grid), streams.rng("fig6 starts"), p.start_z_min)
     full = len(lrcs.pairs)
     model, _ = lrcs.get(full, 0)
