@@ -120,8 +120,8 @@ class Calibration:
         off = rotations.rotvec_to_matrix(
             np.radians(validate.reals(hand_eye_deg, "hand_eye_deg", 3))
         )
-        cams = tuple(replace(c, focal_px=c.focal_px * scale, R=c.R @ off) for c in self.cameras)
-        return replace(self, cameras=cams)
+        left, right = (replace(c, focal_px=c.focal_px * scale, R=c.R @ off) for c in self.cameras)
+        return replace(self, cameras=(left, right))
 
 
 def wh_calibration(cell: wh.WHCell) -> Calibration:
@@ -152,7 +152,8 @@ def wh_calibration(cell: wh.WHCell) -> Calibration:
     face_point = d.geom_xpos[oru] - m.geom_aabb[oru][3] * axis  # centre of the front face
     normal = R_g.T @ axis
     distance = float(normal @ local(face_point))
-    return Calibration(tuple(cams), depths, origins, dirs, normal, distance)
+    left, right = cams
+    return Calibration((left, right), depths, origins, dirs, normal, distance)
 
 
 def _sites(m: mujoco.MjModel, names: Sequence[str]) -> list[int]:
