@@ -146,3 +146,16 @@ def test_summary_lists_budgets_a_seed_did_not_reach():
         lr_dqn.summarise([seed(0, ["1x"]), other], "cmd")
     with pytest.raises(ValueError, match="results"):
         lr_dqn.summarise([], "cmd")
+
+
+def test_committed_summary_follows_from_its_seeds_records():
+    s = lr_dqn.load_summary()
+    for k, b in s["budgets"].items():
+        assert b["transitions"] == int(k.removesuffix("x")) * s["nfq_budget_transitions"]
+        for seed, run in s["seeds"].items():
+            c = run["checkpoints"].get(k)
+            assert s["success_rate"][k]["values"][seed] == (c and c["success_rate"])
+            assert (c is None) == (seed in s["not_reached"][k])
+            if c is not None:
+                assert sum(c["outcomes"].values()) == run["eval_starts"]
+                assert c["success_rate"] == round(c["outcomes"]["grasped"] / run["eval_starts"], 4)
