@@ -16,7 +16,7 @@ import nbformat
 import pytest
 
 from course_lib.core import paths
-from course_lib.course import release
+from course_lib.course import checks, grading, release
 
 pytestmark = pytest.mark.slow
 
@@ -50,6 +50,12 @@ def course(tmp_path_factory):
     return root
 
 
+def _exercises(name: str) -> int:
+    """The chapter's exercises as course_lib's checks register them (not read from the notebook)."""
+    checks.load_all()
+    return sum(e.chapter == name[:2] for e in grading.EXERCISES.values())
+
+
 def _grade_cells(nb):
     return {
         c.metadata.nbgrader["grade_id"]: c.metadata.nbgrader
@@ -63,7 +69,7 @@ def test_generate_assignment_gives_the_committed_student_notebooks(course):
         theirs = (course / "release" / "ch" / f"{name}.ipynb").read_text()
         assert theirs == (paths.notebooks() / f"{name}.ipynb").read_text(), name  # byte for byte
         nb = nbformat.read(paths.notebooks() / f"{name}.ipynb", as_version=4)
-        assert len(_grade_cells(nb)) == 3 + (name.startswith("03"))  # one per exercise
+        assert len(_grade_cells(nb)) == _exercises(name)  # one per registered exercise
 
 
 def test_gradebook_has_one_grade_cell_per_exercise(course):
@@ -76,7 +82,7 @@ def test_gradebook_has_one_grade_cell_per_exercise(course):
             assert len(notebook.grade_cells) == len(
                 _grade_cells(nbformat.read(paths.solutions() / f"{name}.ipynb", as_version=4))
             )
-        assert assignment.max_score == 7.0  # 3 + 4 exercises, 1 point each
+        assert assignment.max_score == sum(map(_exercises, CHAPTERS))  # 1 point each
 
 
 def _submission(name: str) -> nbformat.NotebookNode:

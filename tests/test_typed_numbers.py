@@ -86,6 +86,7 @@ CONSTANTS: dict[str, dict[str, str]] = {
         "35 × 20 cm": AREA,
         "10 s": "the training episodes' 100 steps of 100 ms (NFQConfig.max_steps)",
         "±15 cm": "the bowl displacements of LR's policy selection (LR §VI-C)",
+        "10 %": "SB3's DQN anneals ε over 10 % of the budget (lr.dqn_baseline.DQNConfig)",
     },
     "07": {
         "8 cm": "the tool offset of Figure 1's scene",
