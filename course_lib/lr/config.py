@@ -61,7 +61,7 @@ class JacoConfig:
     grasp_height: float = 0.055  # m, tool height to which a grasp test descends (ours)
     grasp_speed: float = 0.15  # m/s of the grasp test's descent and lift
     close_time: float = 1.0  # s the fingers get to close
-    lift_height: float = 0.10  # m the grasp test lifts the hand (issue: ~10 cm)
+    lift_height: float = 0.10  # m the grasp test lifts the hand (the cell notes: 10 cm)
     hold_time: float = 0.5  # s held at the top before the verdict
     success_lift: float = 0.05  # m the bowl must have risen at the end to count as grasped
     finger_open: float = 0.15  # rad, finger joint target when open (dm-control's lower limit)
