@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from course_lib.core import rotations
@@ -71,6 +71,7 @@ def test_point_interaction_is_the_derivative_of_the_projection(point, twist):
 
 @settings(max_examples=40, deadline=None)
 @given(st.tuples(*[st.floats(-1, 1)] * 6), st.tuples(*[st.floats(-0.1, 0.1)] * 3))
+@example((0.0, 1.0, -1.0, 0.0, -1.0, -1.0), (0.0, 0.0, 0.0))  # a large ω × v
 def test_twist_transform_gives_the_attached_frame_twist(twist, offset):
     """V ξ equals the finite-difference twist of a camera rigidly attached to the gripper."""
     xi = np.array(twist)
@@ -81,7 +82,7 @@ def test_twist_transform_gives_the_attached_frame_twist(twist, offset):
     def camera_pose(dt: float) -> np.ndarray:
         return _moved(np.eye(4), xi, dt) @ T_c
 
-    h = 1e-6
+    h = 1e-7  # the difference errs by h |ω × v| (≤ 3e-7 here); rounding adds ~1e-9
     d = wh.invert(camera_pose(-h)) @ camera_pose(h)  # the camera's motion in its own axes
     rate = np.r_[d[:3, 3], rotations.matrix_to_rotvec(d[:3, :3])] / (2 * h)
     assert np.allclose(ibvs.twist_transform(R, offset) @ xi, rate, atol=1e-6)

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
@@ -216,6 +216,7 @@ angles = st.floats(-np.pi, np.pi)
 
 
 @given(unit_quats)
+@example(np.array([1.0, 8.13e-161, 8.13e-161, 8.13e-161]))  # an axis whose squares are subnormal
 def test_every_parameterisation_round_trips_the_matrix(q):
     R = rot.quaternion_to_matrix(q)
     assert np.allclose(rot.rpy_to_matrix(rot.matrix_to_rpy(R)), R, atol=1e-9)

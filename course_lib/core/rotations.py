@@ -265,7 +265,11 @@ def matrix_to_axis_angle(R) -> tuple[np.ndarray, np.ndarray]:
     v = q[..., 1:]
     n = np.linalg.norm(v, axis=-1)
     angle = 2 * np.arctan2(n, q[..., 0])
-    axis = np.where((n > 0)[..., None], v / np.where(n > 0, n, 1.0)[..., None], [0.0, 0.0, 1.0])
+    # Scaled by its largest entry first: the squares of a tiny v (angle ~1e-160) are subnormal.
+    m = np.abs(v).max(axis=-1, keepdims=True)
+    u = v / np.where(m > 0, m, 1.0)
+    un = np.linalg.norm(u, axis=-1, keepdims=True)
+    axis = np.where(m > 0, u / np.where(un > 0, un, 1.0), [0.0, 0.0, 1.0])
     return axis, angle
 
 
