@@ -199,9 +199,9 @@ def train_dqn(
 
     SB3's defaults throughout (``MlpPolicy`` 64–64 ReLU, lr 1e-4, buffer 10⁶, learning from
     step 100, batch 32, γ 0.99, a gradient step every 4 transitions, target copy every 10⁴,
-    ε 1 → 0.05) except ε's schedule length (:class:`DQNConfig`). ``progress(n)`` is called per
-    transition, ``at_budget(budget, q_net, training episodes by outcome)`` when a budget is
-    reached (training waits for it)."""
+    ε annealed from 1 to 0.05) except ε's schedule length (:class:`DQNConfig`). ``progress(n)``
+    is called per transition, ``at_budget(budget, q_net, training episodes by outcome)`` when a
+    budget is reached (training waits for it)."""
     from stable_baselines3 import DQN
 
     budgets = sorted({validate.count(b, "budgets", low=1) for b in budgets})
