@@ -295,3 +295,16 @@ def test_hand_camera_skipping_the_arm_links_changes_no_pixel(cell):
         fast = cell.render("hand")
         renderer.update_scene(cell.data, camera="hand", scene_option=everything)
         np.testing.assert_array_equal(fast, renderer.render())
+
+
+def test_random_bowl_is_lr_s_three_positions_or_uniform():
+    rng = np.random.default_rng(0)
+    three = JacoConfig()
+    xs = [three.random_bowl(rng)[0] for _ in range(300)]
+    assert set(xs) == set(three.bowl_positions)
+    assert min(xs.count(x) for x in three.bowl_positions) > 70  # equally often (LR §VI-C)
+    uniform = JacoConfig(bowl_uniform=True)
+    xs = np.array([uniform.random_bowl(rng)[0] for _ in range(300)])
+    assert np.all(np.abs(xs) <= uniform.bowl_range) and len(np.unique(xs)) == 300
+    assert np.histogram(xs, 3, (-0.15, 0.15))[0].min() > 70
+    assert all(uniform.random_bowl(rng)[1] == 0.0 for _ in range(3))

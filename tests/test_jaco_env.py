@@ -13,6 +13,7 @@ from course_lib.lr.env import (
     PredictorCost,
     action_to_direction,
     direction_to_action,
+    hold_height,
 )
 
 
@@ -99,6 +100,47 @@ def test_a_height_range_gates_the_predictor_s_goal():
     for bad in [(0.12, 0.08), (0.0, 0.1), (0.1,)]:
         with pytest.raises(ValueError, match="heights"):
             PredictorCost(heights=bad)
+
+
+@pytest.mark.parametrize(
+    "z, a_z, kept",
+    [
+        (0.10, 1, 1),  # inside: moves
+        (0.1149, 1, 0),  # would land at 0.1199, within half a step of the top
+        (0.112, 1, 1),  # lands at 0.117 ≤ 0.1175
+        (0.113, 1, 0),  # would land at 0.118, within half a step of the top
+        (0.088, -1, -1),  # lands at 0.083 ≥ 0.0825
+        (0.087, -1, 0),
+        (0.113, -1, -1),  # moving away from the edge it is near: kept
+        (0.20, 1, 0),  # above the range: no further up
+        (0.20, -1, -1),  # … but back down
+        (0.05, -1, 0),
+        (0.05, 1, 1),
+        (0.113, 0, 0),
+    ],
+)
+def test_hold_height_keeps_the_tool_within_the_predictor_s_heights(z, a_z, kept):
+    out = hold_height(np.array([1, -1, a_z]), z, (0.08, 0.12), 0.005)
+    assert out.tolist() == [1, -1, kept]
+    assert hold_height(np.array([1, -1, a_z]), z, None, 0.005).tolist() == [1, -1, a_z]
+
+
+def test_the_env_holds_the_tool_within_the_cost_s_heights():
+    """Always climbing, the tool stops half a step below the top of the cost's heights; a cost
+    without heights lets it climb on (ours: the SRC moves where σ's verdict counts)."""
+    up = direction_to_action((0, 0, 1))
+    for heights, top in [((0.08, 0.12), 0.12), (None, 0.2)]:
+        e = JacoGraspEnv(cost=PredictorCost(heights=heights), max_steps=40)
+        e.reset(options={"tool_xyz": (0.0, 0.0, 0.10), "bowl_xy": (0.0, 0.0)})
+        z = []
+        for _ in range(30):
+            state, *_ = e.step(up)
+            z.append(state[3])
+        e.close()
+        if heights:
+            assert max(z) <= top and max(z) > top - 0.006, max(z)
+        else:
+            assert max(z) > top, max(z)
 
 
 def test_default_cost_is_a_step_cost_until_truncation():

@@ -73,3 +73,22 @@ def test_sigma_counts_only_at_the_heights_it_was_tested_at(hand_cell):
     assert controller.should_grasp(obs) is False
     with pytest.raises(ValueError, match="heights"):
         sigma.heights = (0.16, 0.12)
+
+
+def test_the_controller_moves_within_the_predictor_s_heights(hand_cell):
+    """A Q-function whose greedy action climbs: at the top of σ's heights the controller keeps
+    a_x, a_y and drops a_z, as the training environment does (``env.hold_height``)."""
+    q = nfq.QFunction(nfq.directions_3d(), *short_range.state_bounds(hand_cell))
+    values = np.ones(27)
+    values[9 * 2 + 3 * 1 + 2] = 0.0  # action (1, 0, 1) is the greedy one everywhere
+    q.all_actions = lambda states: np.tile(values, (len(np.atleast_2d(states)), 1))
+    sigma = ZonePredictor(radius=0.0)
+    controller = short_range.ShortRangeController(q, sigma)
+    obs = hand_cell.reset(tool_xyz=(0.0, 0.0, 0.118), bowl_xy=(0.0, 0.0))
+    assert controller(obs).tolist() == [1, 0, 1]  # no heights: climbs
+    sigma.heights = (0.08, 0.12)
+    assert controller(obs).tolist() == [1, 0, 0]
+    obs = hand_cell.reset(tool_xyz=(0.0, 0.0, 0.10), bowl_xy=(0.0, 0.0))
+    assert controller(obs).tolist() == [1, 0, 1]
+    with pytest.raises(ValueError, match="step"):
+        short_range.ShortRangeController(q, sigma, step=0.0)

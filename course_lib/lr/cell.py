@@ -225,14 +225,14 @@ class JacoCell:
         """Start an episode: tool at ``tool_xyz``, bowl at ``bowl_xy`` (both area frame, m).
 
         Unspecified values are drawn from ``rng`` as in LR §VI-C (tool uniform over the
-        35 × 20 cm area at start_height; bowl at one of ``bowl_positions`` on the long axis), or
+        35 × 20 cm area at start_height; bowl by :meth:`JacoConfig.random_bowl`), or
         default to the area's centre at start_height and the bowl at (0, 0) without an rng.
         """
         cfg = self.config
         if tool_xyz is None:
             tool_xyz = (0.0, 0.0, cfg.start_height) if rng is None else cfg.random_start(rng)
         if bowl_xy is None:
-            bowl_xy = (0.0, 0.0) if rng is None else (rng.choice(cfg.bowl_positions), 0.0)
+            bowl_xy = (0.0, 0.0) if rng is None else cfg.random_bowl(rng)
         tool_xyz = self._check_xyz(tool_xyz)
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)

@@ -53,6 +53,7 @@ class JacoConfig:
     start_height: float = 0.10  # m above the table at an episode's start (LR §VI-C)
     bowl_range: float = 0.15  # m, the bowl's x within ±0.15 (LR §III: 30 cm on the long side)
     bowl_positions: tuple[float, ...] = (-0.15, 0.0, 0.15)  # m, 15 cm apart (LR §VI-C)
+    bowl_uniform: bool = False  # draw the bowl's x uniformly within ±bowl_range instead (ours)
     move_speed: float = 0.15  # m/s, top tool speed of move_to (the long-range moves, ours)
     hand_camera: tuple[int, int] = (80, 60)  # pixels (width, height) of the hand camera
     table_camera: tuple[int, int] = (80, 60)  # pixels of the table camera
@@ -156,6 +157,14 @@ class JacoConfig:
         """A start pose as LR §VI-C: the tool uniform over the area's x-y at ``start_height``."""
         lo, hi = self.area_low, self.area_high
         return np.array([*rng.uniform(lo[:2], hi[:2]), self.start_height])
+
+    def random_bowl(self, rng: np.random.Generator) -> tuple[float, float]:
+        """A bowl position on the long axis as LR §VI-C: one of ``bowl_positions``, each equally
+        often; with ``bowl_uniform``, x uniform within ±``bowl_range`` (every position the
+        controllers are tested at, not only three)."""
+        if self.bowl_uniform:
+            return float(rng.uniform(-self.bowl_range, self.bowl_range)), 0.0
+        return float(rng.choice(self.bowl_positions)), 0.0
 
 
 @dataclass

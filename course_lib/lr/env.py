@@ -11,6 +11,11 @@ the hand camera's view (``"lost"``: a failure; the observation returned repeats 
 which the bowl was visible, the self-transition LR put in place of a failure), and as *truncated*
 after ``max_steps`` (``"timeout"``).
 
+With a cost that has ``heights`` (the τ_z range where σ's verdict counts), the tool moves only
+within them: :func:`hold_height` drops the vertical component of a step that would carry τ_z
+out, as the travel limits do at the box's walls. Outside those heights the cost is undefined
+(σ's grasp tests were made within them), so the SRC has no business there (ours).
+
 Action index ↔ direction: i = 9(a_x + 1) + 3(a_y + 1) + (a_z + 1), so 13 is "stay" and
 :func:`action_to_direction` / :func:`direction_to_action` convert.
 """
@@ -47,6 +52,22 @@ def direction_to_action(direction) -> int:
     """Direction (a_x, a_y, a_z) ∈ {−1, 0, 1}³ → action index 0…26."""
     a = JacoCell.check_action(direction).astype(int) + 1
     return int(9 * a[0] + 3 * a[1] + a[2])
+
+
+def hold_height(
+    direction: np.ndarray, tool_z: float, heights: tuple[float, float] | None, step: float
+) -> np.ndarray:
+    """``direction`` with a_z set to 0 where the step of ``step`` m would carry the tool height
+    ``tool_z`` above ``heights[1] − step/2`` or below ``heights[0] + step/2``: half a step of
+    margin, so that the tool's tracking lag never takes it past the range. A move back
+    towards the range is always kept. ``heights`` None: unchanged."""
+    d = np.array(direction, dtype=int)
+    if heights is None:
+        return d
+    z = float(tool_z) + d[2] * step
+    if (d[2] > 0 and z > heights[1] - step / 2) or (d[2] < 0 and z < heights[0] + step / 2):
+        d[2] = 0
+    return d
 
 
 def _never(point: np.ndarray) -> float:
@@ -167,7 +188,10 @@ class JacoGraspEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() before step()")
         if isinstance(action, bool | np.bool_) or not self.action_space.contains(action):
             raise ValueError(f"action must be an integer in 0..26, got {action!r}")
-        obs = self.cell.step(action_to_direction(int(action)))
+        direction = action_to_direction(int(action))
+        step = self.config.speed * self.config.control_period
+        heights = getattr(self.cost, "heights", None)
+        obs = self.cell.step(hold_height(direction, self._obs.tool[2], heights, step))
         self._steps += 1
         truncated = self._steps >= self.max_steps
         if obs.hand is None:  # failure: the bowl left the hand camera's view

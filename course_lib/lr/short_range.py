@@ -24,7 +24,8 @@ from numpy.typing import ArrayLike
 
 from course_lib.core import nfq, paths, validate
 from course_lib.lr.activation import ACTIVATION, in_activation_area
-from course_lib.lr.env import JacoGraspEnv, PredictorCost
+from course_lib.lr.config import JacoConfig
+from course_lib.lr.env import JacoGraspEnv, PredictorCost, hold_height
 from course_lib.lr.success import SuccessPredictor, load_predictor
 from course_lib.lr.types import Cell, HandObservation
 
@@ -52,10 +53,20 @@ def state_bounds(cell: Cell) -> tuple[np.ndarray, np.ndarray]:
 
 class ShortRangeController:
     """A learned SRC: greedy actions of a Q-function; the predictor decides when to grasp
-    (σ ≥ θ at the heights where σ's verdict counts, :meth:`SuccessPredictor.grasp_now`)."""
+    (σ ≥ θ at the heights where σ's verdict counts, :meth:`SuccessPredictor.grasp_now`) and
+    bounds the heights it moves in (:func:`course_lib.lr.env.hold_height`, as in training).
 
-    def __init__(self, q: nfq.GreedyQ, predictor: SuccessPredictor):
+    ``step``: m the tool moves per action component and control period (the cell's
+    ``speed × control_period``)."""
+
+    def __init__(
+        self,
+        q: nfq.GreedyQ,
+        predictor: SuccessPredictor,
+        step: float = JacoConfig().speed * JacoConfig().control_period,
+    ):
         self.q, self.predictor = q, predictor
+        self.step = validate.positive(step, "step")
 
     @property
     def heights(self) -> tuple[float, float] | None:
@@ -68,8 +79,10 @@ class ShortRangeController:
         return int(self.q.greedy(observation.src_state())[0])
 
     def __call__(self, observation: HandObservation) -> np.ndarray:
-        """The greedy direction (a_x, a_y, a_z) ∈ {−1, 0, 1}³ for ``JacoCell.step``."""
-        return self.q.actions[self.action_index(observation)].astype(int)
+        """The greedy direction (a_x, a_y, a_z) ∈ {−1, 0, 1}³ for ``JacoCell.step``, held within
+        the predictor's heights."""
+        direction = self.q.actions[self.action_index(observation)].astype(int)
+        return hold_height(direction, observation.tool[2], self.heights, self.step)
 
     def should_grasp(self, observation: HandObservation) -> bool:
         """σ(ι_x^H, ι_y^H) ≥ θ: the predictor says closing the fingers now would succeed."""
@@ -145,12 +158,16 @@ def train_src(
     config: nfq.NFQConfig,
     seed: int = 0,
     progress: Callable | None = None,
+    cell_config: JacoConfig | None = None,
 ) -> tuple[nfq.TrainingResult, Any]:
     """LR §VI-C: NFQ on ``JacoGraspEnv`` with the predictor's cost (σ ≥ θ: goal at cost 0,
     else 0.01; the bowl leaving the view: LR's virtual self-transition; with the predictor's
-    ``heights``, σ's verdict counts only within that τ_z range). Returns the training result
-    and the environment (whose cell can evaluate the policies)."""
-    env = JacoGraspEnv(cost=PredictorCost.of(predictor), max_steps=config.max_steps)
+    ``heights``, σ's verdict counts, and the tool moves, only within that τ_z range), in a cell
+    of ``cell_config`` (default ``JacoConfig()``). Returns the training result and the
+    environment (whose cell can evaluate the policies)."""
+    env = JacoGraspEnv(
+        cost=PredictorCost.of(predictor), config=cell_config, max_steps=config.max_steps
+    )
     low, high = state_bounds(env.cell)
     learner = nfq.NFQ(nfq.directions_3d(), low, high, config)
     return nfq.train(env, learner, seed=seed, progress=progress), env

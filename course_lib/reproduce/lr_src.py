@@ -13,7 +13,10 @@
    initial weights, since warm-started fits let the weights grow until Q ties over the actions;
    σ's verdict counts only with the tool at the grasp tests' heights (8–12 cm), as the goal in
    training and as the grasp signal, because the same image point means another place on the
-   rim at another height.
+   rim at another height, and the tool moves only within those heights (``env.hold_height``),
+   so the goal region has no face at a height the Q-MLP must learn; the episodes place the
+   bowl uniformly within ±15 cm, where LR use three positions 15 cm apart, because the Q-MLP
+   does not carry the policy over to the positions between them at every seed.
 3. Selection (LR §VI-C,D): each kept policy from the same 10 starts with the bowl central,
    real grasp test at the end, aborted at its first failure; the candidates (all 10 grasped, or
    else the three best) are tested with the bowl displaced up to ±15 cm, and the best is LR's
@@ -43,7 +46,7 @@ from tqdm import tqdm
 from course_lib.core import nfq, parallel, paths, seeding
 from course_lib.lr import short_range, success
 from course_lib.lr.activation import in_activation_area
-from course_lib.lr.cell import JacoCell
+from course_lib.lr.cell import JacoCell, JacoConfig
 from course_lib.reproduce.report import Report
 
 COMMAND = "python -m course_lib reproduce lr-src"
@@ -74,7 +77,11 @@ class SRCProtocol:
         max_steps=100, hint_to_goal=50, fresh_fit=True, keep_policies=20
     )
     heights: tuple[float, float] = (0.08, 0.12)  # m: grasp-test heights around the 10 cm start
-    gate_heights: bool = True  # ours: σ counts only at ``heights``
+    gate_heights: bool = True  # ours: σ counts, and the SRC moves, only at ``heights``
+    # ours: NFQ's episodes place the bowl uniformly within ±15 cm, not at LR §VI-C's three
+    # positions 15 cm apart: the Q-MLP does not carry the policy over to the positions between
+    # them at every seed
+    train_bowl_uniform: bool = True
     selection_starts: int = 10  # LR §VI-C: starts per kept policy, bowl central
     displaced: tuple[float, ...] = (-0.15, -0.10, -0.05, 0.05, 0.10, 0.15)  # m, LR §VI-D
     displaced_starts: int = 10  # LR §VI-D: starts per displaced bowl position
@@ -324,7 +331,11 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     streams = seeding.Streams(seed, STREAMS)
     config = dataclasses.replace(p.nfq, seed=streams.int_seed("q weights"))
     result, env = short_range.train_src(
-        predictor, config, seed=streams.int_seed("episodes"), progress=_tqdm
+        predictor,
+        config,
+        seed=streams.int_seed("episodes"),
+        progress=_tqdm,
+        cell_config=JacoConfig(bowl_uniform=p.train_bowl_uniform),
     )
     t_nfq = time.perf_counter()
 
