@@ -8,6 +8,7 @@ import torch
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from course_lib.lr import dqn_baseline, short_range, success
+from course_lib.lr.config import JacoConfig
 from course_lib.lr.env import direction_to_action
 from course_lib.reproduce import lr_dqn
 
@@ -159,3 +160,22 @@ def test_committed_summary_follows_from_its_seeds_records():
             if c is not None:
                 assert sum(c["outcomes"].values()) == run["eval_starts"]
                 assert c["success_rate"] == round(c["outcomes"]["grasped"] / run["eval_starts"], 4)
+
+
+def test_dqn_draws_its_own_stream_beside_lr_src_s():
+    """lr-dqn reuses lr-src's streams (the same σ and starts at a seed) and adds one of its own:
+    a shared number would make its exploration the draws of one of lr-src's streams."""
+    from course_lib.core import seeding
+    from course_lib.reproduce import lr_src
+
+    streams = seeding.Streams(0, lr_dqn.STREAMS)
+    assert streams.int_seed("dqn") not in {streams.int_seed(k) for k in lr_src.STREAMS}
+    assert {k: lr_dqn.STREAMS[k] for k in lr_src.STREAMS} == lr_src.STREAMS
+
+
+def test_dqn_trains_in_the_src_s_cell_config():
+    predictor = success.SuccessPredictor()
+    _, base, _ = dqn_baseline.make_env(predictor, (0.08, 0.12), 5, JacoConfig(bowl_uniform=True))
+    bowls = {round(base.reset(seed=s)[1]["bowl"][0], 4) for s in range(8)}
+    base.close()
+    assert len(bowls) == 8  # uniform bowl positions, not LR's three

@@ -39,6 +39,7 @@ from gymnasium import spaces
 
 from course_lib.core import nfq, validate
 from course_lib.lr import short_range
+from course_lib.lr.config import JacoConfig
 from course_lib.lr.env import JacoGraspEnv, PredictorCost
 from course_lib.lr.success import SuccessPredictor
 
@@ -112,12 +113,16 @@ def make_env(
     predictor: SuccessPredictor,
     heights: tuple[float, float] | None = None,
     max_steps: int = 100,
+    cell_config: JacoConfig | None = None,
 ) -> tuple[gym.Env, JacoGraspEnv, StateScaling]:
-    """The SRC's training environment (:func:`course_lib.lr.short_range.train_src`'s cost and
-    starts) as DQN learns on it: (wrapped env, the JacoGraspEnv inside, its state scaling)."""
+    """The SRC's training environment (:func:`course_lib.lr.short_range.train_src`'s cost,
+    starts and cell config) as DQN learns on it: (wrapped env, the JacoGraspEnv inside, its
+    state scaling)."""
     cfg = predictor.config
     base = JacoGraspEnv(
-        cost=PredictorCost(predictor, cfg.threshold, cfg.step_cost, heights), max_steps=max_steps
+        cost=PredictorCost(predictor, cfg.threshold, cfg.step_cost, heights),
+        config=cell_config,
+        max_steps=max_steps,
     )
     scaling = StateScaling.of(base)
     env = gym.wrappers.TransformObservation(SelfTransitionOnFailure(base), scaling, scaling.space())

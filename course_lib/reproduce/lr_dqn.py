@@ -42,7 +42,7 @@ from course_lib.reproduce import lr_src, sweep
 from course_lib.reproduce.report import Report
 
 # lr-src's streams (the same σ and evaluation starts at the same seed) and DQN's own
-STREAMS = {**lr_src.STREAMS, "dqn": 8}
+STREAMS = {**lr_src.STREAMS, "dqn": max(lr_src.STREAMS.values()) + 1}
 
 
 def nfq_budget(summary: dict | None = None) -> int:
@@ -151,7 +151,9 @@ def run(seed: int, report: Report, protocol: DQNProtocol = DQNProtocol()) -> dic
         predictor = success.load_predictor(short_range.PREDICTOR_PATH)
     gate = p.src.heights if p.src.gate_heights else None
     predictor.heights = gate  # σ's verdict counts at the SRC protocol's heights
-    env, base, scaling = dqn_baseline.make_env(predictor, gate, p.src.nfq.max_steps)
+    env, base, scaling = dqn_baseline.make_env(
+        predictor, gate, p.src.nfq.max_steps, JacoConfig(bowl_uniform=p.src.train_bowl_uniform)
+    )
     config = dqn_baseline.DQNConfig(round(p.exploration * budget), p.threads)
     starts = final_starts(cell, seed, p.src)
     figures: dict[str, Any] = {
