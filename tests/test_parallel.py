@@ -56,15 +56,14 @@ def test_parallel_grasp_map_equals_the_serial_one(hand_cell):
 
 
 def test_parallel_src_evaluation_equals_the_serial_one(hand_cell):
-    """The committed SRC from three starts: lr-src's evaluation on two workers returns
+    """The committed SRC from three starts: src_protocol.evaluate on two workers returns
     short_range.evaluate's runs (outcomes, steps, hand and tool paths, lifts) in start order."""
     from course_lib.core import nfq, paths
-    from course_lib.lr import short_range, success
-    from course_lib.reproduce import lr_src
+    from course_lib.lr import short_range, src_protocol, success
 
     q = nfq.load_policy(paths.DATA / "lr_src_policy.npz")
     predictor = success.load_predictor(paths.DATA / "lr_predictor.npz")
-    assert predictor.heights == lr_src.SRCProtocol().heights  # stored with σ
+    assert predictor.heights == src_protocol.SRCProtocol().heights  # stored with σ
     controller = short_range.ShortRangeController(q, predictor)
     starts = [
         ((-0.03, 0.02, 0.1), (0.0, 0.0)),
@@ -72,7 +71,7 @@ def test_parallel_src_evaluation_equals_the_serial_one(hand_cell):
         ((-0.01, 0.05, 0.1), (-0.05, 0.0)),
     ]
     serial = short_range.evaluate(hand_cell, controller, starts)
-    spread = lr_src.evaluate(hand_cell, controller, starts, "test", workers=2)
+    spread = src_protocol.evaluate(hand_cell, controller, starts, "test", workers=2)
     assert len({len(r.tool) for r in serial.runs}) > 1  # different paths: a reordering would show
     assert len(spread.runs) == len(serial.runs)
     for a, b in zip(serial.runs, spread.runs, strict=True):

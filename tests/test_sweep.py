@@ -123,10 +123,9 @@ def test_reduced_wh_on_a_local_ray_with_two_seeds(tmp_path):
 def test_lr_runs_each_seed_end_to_end_on_a_reduced_protocol(tmp_path):
     """lr-combined at seed k hands over to the SRC that lr-src trained at seed k."""
     from course_lib.core import nets, nfq
-    from course_lib.lr import long_range, success
-    from course_lib.reproduce import lr_combined, lr_src
+    from course_lib.lr import evaluation, long_range, src_protocol, success
 
-    src_protocol = lr_src.SRCProtocol(
+    src_protocol = src_protocol.SRCProtocol(
         predictor=success.SuccessConfig(ensemble=2, samples=8, heldout=4, epochs=20),
         nfq=nfq.NFQConfig(
             episodes=2, offline_updates=1, max_steps=5, keep_policies=2, hint_to_goal=5,
@@ -140,7 +139,7 @@ def test_lr_runs_each_seed_end_to_end_on_a_reduced_protocol(tmp_path):
     options = {
         "lr-src": {"protocol": src_protocol},
         "lr-combined": {
-            "protocol": lr_combined.REDUCED,
+            "protocol": evaluation.REDUCED,
             "lrc_config": long_range.LRCConfig(n_pairs=20, epochs=5, rows=2),
         },
     }

@@ -36,13 +36,13 @@ import torch
 from tqdm import tqdm
 
 from course_lib.core import paths, seeding, validate
-from course_lib.lr import dqn_baseline, short_range, success
+from course_lib.lr import dqn_baseline, short_range, src_protocol, success
 from course_lib.lr.cell import JacoCell, JacoConfig
-from course_lib.reproduce import lr_src, sweep
+from course_lib.reproduce import sweep
 from course_lib.reproduce.report import Report
 
 # lr-src's streams (the same σ and evaluation starts at the same seed) and DQN's own
-STREAMS = {**lr_src.STREAMS, "dqn": max(lr_src.STREAMS.values()) + 1}
+STREAMS = {**src_protocol.STREAMS, "dqn": max(src_protocol.STREAMS.values()) + 1}
 
 
 def nfq_budget(summary: dict | None = None) -> int:
@@ -61,7 +61,7 @@ class DQNProtocol:
 
     budget: int | None = None  # transitions; None: NFQ's (:func:`nfq_budget`)
     multiples: tuple[int, ...] = (1, 3, 10)  # budgets evaluated, in multiples of NFQ's
-    src: lr_src.SRCProtocol = lr_src.SRCProtocol()
+    src: src_protocol.SRCProtocol = src_protocol.SRCProtocol()
     # ε's schedule in multiples of NFQ's budget: SB3's default 10 % of a run of NFQ's budget, so
     # that the run up to 1× is SB3's default run at NFQ's budget
     exploration: float = 0.1
@@ -84,7 +84,7 @@ def _tqdm(iterable=None, **kw):
     return tqdm(iterable, file=sys.stderr, mininterval=2.0, **kw)
 
 
-def final_starts(cell: JacoCell, seed: int, p: lr_src.SRCProtocol) -> list:
+def final_starts(cell: JacoCell, seed: int, p: src_protocol.SRCProtocol) -> list:
     """The starts of ``lr-src``'s success figure at ``seed``: its "final starts" stream,
     ``final_starts`` per bowl position of ``final_bowls``."""
     rng = seeding.Streams(seed, STREAMS).rng("final starts")
@@ -146,7 +146,7 @@ def run(seed: int, report: Report, protocol: DQNProtocol = DQNProtocol()) -> dic
     cell = JacoCell(render_table=False)
     if p.retrain_predictor:
         torch.set_num_threads(p.src.threads)  # σ's fit depends on the count: lr-src's
-        predictor = lr_src.train_predictor(cell, seed, p.src)["predictor"]
+        predictor = src_protocol.train_predictor(cell, seed, p.src)["predictor"]
     else:
         predictor = success.load_predictor(short_range.PREDICTOR_PATH)
     gate = p.src.heights if p.src.gate_heights else None
