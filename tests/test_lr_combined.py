@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from course_lib.core import seeding
-from course_lib.lr import combined, long_range
+from course_lib.lr import attempts, combined, evaluation, handover, long_range
 from course_lib.lr.cell import JacoCell
 from course_lib.reproduce import lr_combined as lrx
 
@@ -26,7 +26,7 @@ def model():
 
 
 def test_committed_lrc_predicts_fresh_pairs(cell, model, saved):
-    held = lrx.heldout_pairs(cell, model.config, 12, np.random.default_rng(123))
+    held = evaluation.heldout_pairs(cell, model.config, 12, np.random.default_rng(123))
     assert len(held) == 12 and held.missed == 0
     err = long_range.prediction_error(model, held)
     assert np.median(err) < max(3 * saved["lrc"]["heldout_median_error_m"], 0.005)
@@ -44,26 +44,26 @@ def test_committed_artifacts_describe_themselves(model, saved):
 
 
 def test_first_committed_attempts_replay(cell, model, saved):
-    short = lrx.short_range(cell)
+    short = handover.short_range(cell)
     stale = "committed results were made with another SRC: run reproduce lr-combined"
     assert short.kind == saved["short_range"] and short.files == saved["short_range_sha256"], stale
-    p = lrx.EvaluationProtocol(
+    p = evaluation.EvaluationProtocol(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in saved["protocol"].items()}
     )
-    rng = seeding.Streams(saved["seed"], lrx.STREAMS).rng("attempts")
-    starts = lrx.random_starts(cell, p.attempts, rng, p.start_z_min)
-    bowls = lrx.random_bowls(cell, p.attempts, p.bowl_y, rng)
+    rng = seeding.Streams(saved["seed"], evaluation.STREAMS).rng("attempts")
+    starts = evaluation.random_starts(cell, p.attempts, rng, p.start_z_min)
+    bowls = evaluation.random_bowls(cell, p.attempts, p.bowl_y, rng)
     np.testing.assert_allclose(starts, saved["combined"]["starts"])
     # the starts are integer-seeded draws and replay exactly; the attempts run two learned
     # networks, whose greedy choices another processor's kernels may flip at a near tie, so one
     # of the three attempts may differ (measured on five MKL kernels here: none did)
-    attempts = lrx.grasp_attempts(cell, model, short, starts[:3], bowls[:3], progress=False)
+    live = attempts.grasp_attempts(cell, model, short, starts[:3], bowls[:3], progress=False)
     stored = saved["combined"]["combined"]["outcomes"][:3]
     same = [
         a.reason == reason and a.time == pytest.approx(t, abs=1e-3)
-        for a, (reason, t) in zip(attempts, stored, strict=True)
+        for a, (reason, t) in zip(live, stored, strict=True)
     ]
-    assert sum(same) >= 2, ([(a.reason, a.time) for a in attempts], stored)
+    assert sum(same) >= 2, ([(a.reason, a.time) for a in live], stored)
 
 
 def _pinhole(point: np.ndarray, fovy: float, aspect: float, R: np.ndarray) -> np.ndarray:
@@ -109,20 +109,20 @@ def test_turntable_moves_the_real_bowl(cell):
 def test_parallel_attempts_equal_the_serial_ones(cell, model):
     """One attempt of each kind lr-combined runs (plain, oracle, turntable, turned table camera,
     image noise): two worker processes return the serial attempts exactly, in job order."""
-    short = lrx.short_range(cell)
+    short = handover.short_range(cell)
     before = cell.reset().table
     rng = np.random.default_rng(7)
-    starts = lrx.random_starts(cell, 5, rng)
-    bowls = lrx.random_bowls(cell, 5, 0.05, rng)
+    starts = evaluation.random_starts(cell, 5, rng)
+    bowls = evaluation.random_bowls(cell, 5, 0.05, rng)
     jobs = [
-        *lrx.attempt_jobs(starts[:1], bowls[:1]),
-        *lrx.attempt_jobs(starts[1:2], bowls[1:2], camera=(combined.error_axes(8)[3], 5.0)),
-        *lrx.attempt_jobs(starts[2:3], [combined.Turntable(0.10, phase=1.0)]),
-        *lrx.attempt_jobs(starts[3:4], bowls[3:4], oracle=True),
-        *lrx.attempt_jobs(starts[4:5], bowls[4:5], combined.ImageNoise(0.1).observer, (1, 2)),
+        *attempts.attempt_jobs(starts[:1], bowls[:1]),
+        *attempts.attempt_jobs(starts[1:2], bowls[1:2], camera=(combined.error_axes(8)[3], 5.0)),
+        *attempts.attempt_jobs(starts[2:3], [combined.Turntable(0.10, phase=1.0)]),
+        *attempts.attempt_jobs(starts[3:4], bowls[3:4], oracle=True),
+        *attempts.attempt_jobs(starts[4:5], bowls[4:5], combined.ImageNoise(0.1).observer, (1, 2)),
     ]
-    serial = lrx.run_jobs(cell, model, short, jobs, progress=False, workers=1)
-    spread = lrx.run_jobs(cell, model, short, jobs, progress=False, workers=2)
+    serial = attempts.run_jobs(cell, model, short, jobs, progress=False, workers=1)
+    spread = attempts.run_jobs(cell, model, short, jobs, progress=False, workers=2)
     assert len({(a.time, a.lrc_frames, a.src_frames) for a in serial}) == len(jobs)  # distinct
     assert spread == serial
     np.testing.assert_array_equal(cell.reset().table, before)  # the camera turned back

@@ -4,10 +4,9 @@ committed results' figures derived from their own raw records."""
 import numpy as np
 import pytest
 
-from course_lib.lr import combined, long_range
+from course_lib.lr import combined, long_range, probes
 from course_lib.lr.cell import JacoCell
-from course_lib.reproduce import lr_combined as lrx
-from course_lib.reproduce import lr_probes as probes
+from course_lib.reproduce import lr_combined, lr_probes
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +17,7 @@ def cell():
 
 @pytest.fixture(scope="module")
 def model():
-    return long_range.LongRangeController.load(lrx.LRC_WEIGHTS)
+    return long_range.LongRangeController.load(lr_combined.LRC_WEIGHTS)
 
 
 def test_offset_lrc_shifts_then_clips(model):
@@ -80,7 +79,7 @@ def test_sign_test_counts_discordant_attempts_and_matches_the_closed_form():
 
 @pytest.fixture(scope="module")
 def saved():
-    return probes.load_results()
+    return lr_probes.load_results()
 
 
 def test_committed_fig6_figures_follow_from_their_moves(saved):
@@ -136,7 +135,7 @@ def test_reduced_section_runs_and_writes_its_results(tmp_path):
     out = reproduce.run(
         "lr-probes", seed=1, root=tmp_path, options={"lr-probes": {"protocol": probes.REDUCED}}
     )["lr-probes"]
-    saved = (tmp_path / "artifacts" / probes.RESULTS.name).read_text()
+    saved = (tmp_path / "artifacts" / lr_probes.RESULTS.name).read_text()
     assert '"seed": 1' in saved and (tmp_path / "lr-probes.md").exists()
     assert set(out["handover"]) == set(probes.CONDITIONS)
     assert out["fig6_below_0_9_by_bias_cm"]["0"] == 1.0

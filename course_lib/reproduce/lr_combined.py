@@ -9,13 +9,13 @@ results to the report's artifacts folder (``course_lib/data/``, which the chapte
 ``--update-artifacts``) and a report section.
 
 The attempts are independent, each from a reset: they are drawn first and then run on worker
-processes (:func:`run_jobs`, :mod:`course_lib.core.parallel`; ``COURSE_LIB_WORKERS``), with the
-serial run's results.
+processes (``attempts.run_jobs``, :mod:`course_lib.core.parallel`; ``COURSE_LIB_WORKERS``), with
+the serial run's results.
 
 The experiments live in :mod:`course_lib.lr.evaluation` (protocol, starts, the LRC's Fig. 6, the
 combined system's sweeps), :mod:`course_lib.lr.attempts` (one attempt as a job, serial or on
 workers, and their summary) and :mod:`course_lib.lr.handover` (the SRC handed over to, the
-oracle's grasp point); their names stay importable from here. This module writes the section.
+oracle's grasp point). This module writes the section.
 
 The SRC and the success predictor are those in the artifacts folder (this run's ``lr-src``) or
 else the ones Chapter 06 committed (``course_lib/data/``); without either, a scripted stand-in
@@ -35,39 +35,12 @@ import torch
 from course_lib.core import paths
 from course_lib.lr import long_range
 from course_lib.lr.activation import ACTIVATION
-
-# the experiments' names, importable from here as before
-from course_lib.lr.attempts import (  # noqa: F401
-    AttemptJob,
-    attempt_jobs,
-    grasp_attempts,
-    oracle_attempts,
-    progress_bar,
-    run_job,
-    run_jobs,
-    summarise_attempts,
-)
-from course_lib.lr.evaluation import (  # noqa: F401
-    REDUCED,
-    STREAMS,
+from course_lib.lr.evaluation import (
     EvaluationProtocol,
-    bowl_grid,
     combined_experiments,
-    finite_or_none,
-    heldout_pairs,
-    random_bowls,
-    random_starts,
     train_and_evaluate_lrc,
 )
-from course_lib.lr.handover import (  # noqa: F401
-    ScriptedSRC,
-    ShortRange,
-    descent_time,
-    learned_short_range,
-    rim_grasp_point,
-    scripted_short_range,
-    short_range,
-)
+from course_lib.lr.handover import ShortRange, short_range
 
 LRC_WEIGHTS = paths.DATA / "lrc_weights.npz"
 LRC_PAIRS = paths.DATA / "lrc_pairs.npz"
