@@ -382,13 +382,13 @@ def test_step_refuses_bools_and_a_cost_without_a_goal_flag(env):
 
 
 def _loaders():
-    from course_lib.core import nfq
+    from course_lib.core import saved_policies
     from course_lib.lr import long_range, success
     from course_lib.lr.grasp_map import GraspMap
 
     return {
         "success predictor": success.load_predictor,
-        "Q-function policy": nfq.load_policy,
+        "Q-function policy": saved_policies.load_policy,
         "long-range controller": long_range.LongRangeController.load,
         "grasp map": GraspMap.load,
         "grasp-test set": success.load_grasp_tests,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from course_lib.core import nfq
+from course_lib.core import q_mlp, saved_policies
 from course_lib.lr import short_range, success
 from course_lib.lr.env import action_to_direction
 from course_lib.reproduce import lr_src
@@ -60,7 +60,7 @@ def test_committed_src_still_grasps_from_stored_starts(hand_cell, results):
     assert controller.q.metadata["src_success_rate"] == results["figures"]["src_success_rate"]
     assert controller.q.metadata["policy"] == results["figures"]["src_policy"]
     if results["figures"]["src_policy"].startswith("mean"):
-        assert isinstance(controller.q, nfq.MeanQ)
+        assert isinstance(controller.q, q_mlp.MeanQ)
     stored = results["final"][::15][:7]  # one start per bowl position
     rerun = [short_range.run_src(hand_cell, controller, r["start"], r["bowl"]) for r in stored]
     before = sum(r["outcome"] == "grasped" for r in stored)
@@ -69,6 +69,6 @@ def test_committed_src_still_grasps_from_stored_starts(hand_cell, results):
 
 
 def test_policy_actions_are_the_environment_s_directions():
-    q = nfq.load_policy(short_range.POLICY_PATH)
+    q = saved_policies.load_policy(short_range.POLICY_PATH)
     for i in range(27):
         np.testing.assert_array_equal(q.actions[i], action_to_direction(i))

@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 from hypothesis import given
 from hypothesis import strategies as st
 
-from course_lib.core import fused_rprop, nfq
+from course_lib.core import fused_rprop, nfq, q_mlp, saved_policies
 from course_lib.core.nets import RpropConfig
 from course_lib.lr.toy_reach import Reach1DConfig, Reach1DEnv
 
@@ -67,7 +67,7 @@ def tiny_mdp_wrong_states(config: nfq.NFQConfig) -> list[int]:
     q_star = value_iteration(t)
     states = np.unique(t.states, axis=0)
     v_star = np.array([q_star[(t.states == s).all(1)].min() for s in states])
-    learner = nfq.NFQ(nfq.one_hot_actions(4), [0, 0], [H - 1, W - 1], config)
+    learner = nfq.NFQ(q_mlp.one_hot_actions(4), [0, 0], [H - 1, W - 1], config)
     wrong_states = []
     for k in range(30):
         learner.update(t)
@@ -107,8 +107,8 @@ def test_value_iteration_reference_is_right():
 # ---------------------------------------------------------------- targets
 
 
-def small_q(seed: int = 0, output: str | None = "sigmoid") -> nfq.QFunction:
-    return nfq.QFunction(nfq.directions_3d(), [-1, -1, 0], [1, 1, 0.2], (5, 4), seed, output)
+def small_q(seed: int = 0, output: str | None = "sigmoid") -> q_mlp.QFunction:
+    return q_mlp.QFunction(q_mlp.directions_3d(), [-1, -1, 0], [1, 1, 0.2], (5, 4), seed, output)
 
 
 def test_targets_for_continue_goal_and_failure_transitions():
@@ -148,7 +148,7 @@ def test_batched_q_equals_pairwise_evaluation(seed, state, output):
 
 
 def test_directions_3d_lists_the_27_actions_in_index_order():
-    d = nfq.directions_3d()
+    d = q_mlp.directions_3d()
     assert d.shape == (27, 3) and len(np.unique(d, axis=0)) == 27
     idx = (9 * d[:, 0] + 3 * d[:, 1] + d[:, 2] + 13).astype(int)
     np.testing.assert_array_equal(idx, np.arange(27))
@@ -248,7 +248,7 @@ def reach_1d_best_rate(seed: int) -> float:
         hint_to_goal=100,
         fresh_fit=True,
     )
-    learner = nfq.NFQ(nfq.one_hot_actions(3), [-1], [1], cfg)
+    learner = nfq.NFQ(q_mlp.one_hot_actions(3), [-1], [1], cfg)
     result = nfq.train(env, learner, seed=seed)
     assert len(result.policies) == 10 and result.learner.updates == 90
     rates = []
@@ -273,8 +273,8 @@ def test_nfq_learns_the_1d_reach_task_at_most_seeds():
 
 def test_saved_policy_round_trips(tmp_path):
     q = small_q(3)
-    path = nfq.save_policy(tmp_path / "p.npz", q, {"seed": 3})
-    loaded = nfq.load_policy(path)
+    path = saved_policies.save_policy(tmp_path / "p.npz", q, {"seed": 3})
+    loaded = saved_policies.load_policy(path)
     s = np.random.default_rng(0).uniform(-1, 1, (20, 3))
     np.testing.assert_array_equal(loaded.all_actions(s), q.all_actions(s))
     assert loaded.metadata["seed"] == 3 and loaded.output == "sigmoid"
@@ -282,28 +282,30 @@ def test_saved_policy_round_trips(tmp_path):
 
 def test_mean_q_averages_its_members_and_acts_on_the_mean():
     members = [small_q(seed) for seed in range(3)]
-    mean = nfq.MeanQ(members)
+    mean = q_mlp.MeanQ(members)
     s = np.random.default_rng(2).uniform(-1, 1, (40, 3))
     values = np.stack([m.all_actions(s) for m in members])
     np.testing.assert_allclose(mean.all_actions(s), values.mean(axis=0), rtol=1e-12)
     np.testing.assert_array_equal(mean.greedy(s), values.mean(axis=0).argmin(axis=1))
     # the mean's choice is not simply one member's: on some state it differs from each
     assert all(np.any(mean.greedy(s) != m.greedy(s)) for m in members)
-    np.testing.assert_array_equal(nfq.MeanQ(members[:1]).greedy(s), members[0].greedy(s))
+    np.testing.assert_array_equal(q_mlp.MeanQ(members[:1]).greedy(s), members[0].greedy(s))
 
 
 def test_mean_q_round_trips_and_rejects_mismatched_members(tmp_path):
-    mean = nfq.MeanQ([small_q(seed) for seed in range(3)])
-    loaded = nfq.load_policy(nfq.save_policy(tmp_path / "m.npz", mean, {"seed": 7}))
-    assert isinstance(loaded, nfq.MeanQ) and len(loaded.members) == 3
+    mean = q_mlp.MeanQ([small_q(seed) for seed in range(3)])
+    loaded = saved_policies.load_policy(
+        saved_policies.save_policy(tmp_path / "m.npz", mean, {"seed": 7})
+    )
+    assert isinstance(loaded, q_mlp.MeanQ) and len(loaded.members) == 3
     s = np.random.default_rng(0).uniform(-1, 1, (20, 3))
     np.testing.assert_array_equal(loaded.all_actions(s), mean.all_actions(s))
     assert loaded.metadata["seed"] == 7 and loaded.metadata["members"] == 3
-    other = nfq.QFunction(nfq.directions_3d(), [-1, -1, 0], [1, 1, 0.3], (5, 4))
+    other = q_mlp.QFunction(q_mlp.directions_3d(), [-1, -1, 0], [1, 1, 0.3], (5, 4))
     with pytest.raises(ValueError, match="share actions and state scaling"):
-        nfq.MeanQ([small_q(0), other])
+        q_mlp.MeanQ([small_q(0), other])
     with pytest.raises(ValueError, match="at least one"):
-        nfq.MeanQ([])
+        q_mlp.MeanQ([])
 
 
 @pytest.fixture(params=["fused", "torch"])
@@ -339,7 +341,7 @@ def test_hand_written_backprop_matches_autograd_rprop(
     rng = np.random.default_rng(1)
 
     def make():
-        return nfq.QFunction(nfq.directions_3d(), [-1, -1, 0], [1, 1, 0.2], hidden, 2, output)
+        return q_mlp.QFunction(q_mlp.directions_3d(), [-1, -1, 0], [1, 1, 0.2], hidden, 2, output)
 
     q = make()
     x = q.inputs(rng.uniform(-1, 1, (patterns, 3)), rng.integers(27, size=patterns))

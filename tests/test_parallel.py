@@ -58,10 +58,10 @@ def test_parallel_grasp_map_equals_the_serial_one(hand_cell):
 def test_parallel_src_evaluation_equals_the_serial_one(hand_cell):
     """The committed SRC from three starts: src_protocol.evaluate on two workers returns
     short_range.evaluate's runs (outcomes, steps, hand and tool paths, lifts) in start order."""
-    from course_lib.core import nfq, paths
+    from course_lib.core import paths, saved_policies
     from course_lib.lr import short_range, src_protocol, success
 
-    q = nfq.load_policy(paths.DATA / "lr_src_policy.npz")
+    q = saved_policies.load_policy(paths.DATA / "lr_src_policy.npz")
     predictor = success.load_predictor(paths.DATA / "lr_predictor.npz")
     assert predictor.heights == src_protocol.SRCProtocol().heights  # stored with σ
     controller = short_range.ShortRangeController(q, predictor)

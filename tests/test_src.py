@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from course_lib.core import nfq
+from course_lib.core import q_mlp
 from course_lib.lr import short_range, success
 
 torch.set_num_threads(1)
@@ -37,7 +37,7 @@ def test_state_bounds_contain_the_states_met_over_the_area(hand_cell):
 
 
 def test_run_src_stops_safely_and_grasps_where_sigma_fires(hand_cell):
-    q = nfq.QFunction(nfq.directions_3d(), *short_range.state_bounds(hand_cell))
+    q = q_mlp.QFunction(q_mlp.directions_3d(), *short_range.state_bounds(hand_cell))
     stay = short_range.ShortRangeController(q, ZonePredictor(radius=0.0))
     q.load_weights({k: v * 0 for k, v in q.weights().items()})  # Q ≡ 0.5: ties → action 0
     timeout = short_range.run_src(hand_cell, stay, (-0.07, 0.0, 0.10), (0.0, 0.0), max_steps=3)
@@ -52,7 +52,7 @@ def test_run_src_stops_safely_and_grasps_where_sigma_fires(hand_cell):
 
 
 def test_controller_refuses_a_missing_bowl(hand_cell):
-    q = nfq.QFunction(nfq.directions_3d(), *short_range.state_bounds(hand_cell))
+    q = q_mlp.QFunction(q_mlp.directions_3d(), *short_range.state_bounds(hand_cell))
     controller = short_range.ShortRangeController(q, ZonePredictor())
     obs = hand_cell.reset(tool_xyz=(0.0, 0.0, 0.10), bowl_xy=(0.0, 0.0))
     obs.hand = None
@@ -62,7 +62,7 @@ def test_controller_refuses_a_missing_bowl(hand_cell):
 
 
 def test_sigma_counts_only_at_the_heights_it_was_tested_at(hand_cell):
-    q = nfq.QFunction(nfq.directions_3d(), *short_range.state_bounds(hand_cell))
+    q = q_mlp.QFunction(q_mlp.directions_3d(), *short_range.state_bounds(hand_cell))
     obs = hand_cell.reset(tool_xyz=(-0.075, 0.0, 0.10), bowl_xy=(0.0, 0.0))
     sigma = ZonePredictor(obs.hand, 0.05)
     controller = short_range.ShortRangeController(q, sigma)
@@ -78,7 +78,7 @@ def test_sigma_counts_only_at_the_heights_it_was_tested_at(hand_cell):
 def test_the_controller_moves_within_the_predictor_s_heights(hand_cell):
     """A Q-function whose greedy action climbs: at the top of σ's heights the controller keeps
     a_x, a_y and drops a_z, as the training environment does (``env.hold_height``)."""
-    q = nfq.QFunction(nfq.directions_3d(), *short_range.state_bounds(hand_cell))
+    q = q_mlp.QFunction(q_mlp.directions_3d(), *short_range.state_bounds(hand_cell))
     values = np.ones(27)
     values[9 * 2 + 3 * 1 + 2] = 0.0  # action (1, 0, 1) is the greedy one everywhere
     q.all_actions = lambda states: np.tile(values, (len(np.atleast_2d(states)), 1))

@@ -8,7 +8,7 @@ block of 64 patterns in cache (the same network, epochs, patterns and optimiser)
 
 The library is compiled once per machine into ``COURSE_LIB_CACHE`` (default
 ``~/.cache/course_lib``) with ``$CC`` (default ``cc``); where no compiler works,
-:func:`library` returns None and :meth:`course_lib.core.nfq.QFunction.fit` uses torch operations.
+:func:`library` returns None and :meth:`course_lib.core.q_mlp.QFunction.fit` uses torch operations.
 ``COURSE_LIB_FUSED=0`` turns the kernel off.
 """
 

@@ -86,12 +86,12 @@ def nfq_fit_peak(patterns: int = 14_000, repeat: int = 3) -> dict[str, float]:
     ``nfq_fit_fused`` says whether the fit ran the fused kernel (it is single-threaded);
     ``nfq_fit_ms_14k_torch`` times the same fit as torch operations, in the same run.
     """
-    from course_lib.core import fused_rprop, nfq
+    from course_lib.core import fused_rprop, q_mlp
     from course_lib.core.nets import RpropConfig
 
     rng = np.random.default_rng(0)
     low, high = np.array([-1, -1, -1, 0.05, -0.1, -0.1]), np.array([1, 1, 1, 0.25, 0.1, 0.1])
-    q = nfq.QFunction(nfq.directions_3d(), low, high)
+    q = q_mlp.QFunction(q_mlp.directions_3d(), low, high)
     x = q.inputs(rng.uniform(low, high, (patterns, 6)), rng.integers(27, size=patterns))
     y = torch.as_tensor(rng.uniform(0, 1, patterns), dtype=torch.float32)
     initial = {k: v.clone() for k, v in q.model.state_dict().items()}

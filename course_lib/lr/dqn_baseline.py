@@ -37,7 +37,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from course_lib.core import nfq, validate
+from course_lib.core import q_mlp, validate
 from course_lib.lr import short_range
 from course_lib.lr.config import JacoConfig
 from course_lib.lr.env import JacoGraspEnv, PredictorCost
@@ -129,13 +129,13 @@ def make_env(
     return env, base, scaling
 
 
-class DQNQ(nfq.GreedyQ):
+class DQNQ(q_mlp.GreedyQ):
     """A DQN Q-network as the SRC's Q-function: cost-to-go −Q_DQN(s, ·) on the scaled state,
     so :class:`~course_lib.lr.short_range.ShortRangeController` acts greedily on it (argmin)."""
 
     def __init__(self, q_net: torch.nn.Module, scaling: StateScaling):
         self.q_net, self.scaling = q_net, scaling
-        self.actions = nfq.directions_3d()
+        self.actions = q_mlp.directions_3d()
         self.low, self.high = scaling.low, scaling.high
         self.metadata = {}
 

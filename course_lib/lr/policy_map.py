@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import ListedColormap
 
-from course_lib.core import nfq
+from course_lib.core import q_mlp
 from course_lib.lr.types import Cell
 
 A_Z_COLOURS = ListedColormap(["tab:blue", "black", "tab:red"])  # a_z = −1, 0, +1
@@ -36,7 +36,7 @@ class PolicyMap:
     value: np.ndarray  # (n, n) min_b Q(s, b)
 
 
-def policy_map(q: nfq.GreedyQ, base_angle: float, height: float, n: int = 15) -> PolicyMap:
+def policy_map(q: q_mlp.GreedyQ, base_angle: float, height: float, n: int = 15) -> PolicyMap:
     """Evaluate ``q`` at s = (ι_x, ι_y, base_angle, height, 0, 0) over ι ∈ [−1, 1]²."""
     if int(n) < 2:
         raise ValueError(f"n must be ≥ 2, got {n!r}")

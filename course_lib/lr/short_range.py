@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from course_lib.core import nfq, paths, validate
+from course_lib.core import nfq, paths, q_mlp, saved_policies, validate
 from course_lib.lr.activation import ACTIVATION, in_activation_area
 from course_lib.lr.config import JacoConfig
 from course_lib.lr.env import JacoGraspEnv, PredictorCost, hold_height
@@ -61,7 +61,7 @@ class ShortRangeController:
 
     def __init__(
         self,
-        q: nfq.GreedyQ,
+        q: q_mlp.GreedyQ,
         predictor: SuccessPredictor,
         step: float = JacoConfig().speed * JacoConfig().control_period,
     ):
@@ -101,7 +101,7 @@ def load_src(
     """The committed SRC (written by ``python -m course_lib reproduce lr-src``); the height
     range of σ's verdict is the one stored with the predictor (``metadata["heights"]``)."""
     sigma = load_predictor(predictor)  # first: a swapped pair names the predictor file
-    return ShortRangeController(nfq.load_policy(policy), sigma)
+    return ShortRangeController(saved_policies.load_policy(policy), sigma)
 
 
 # ---------------------------------------------------------------- running the SRC in the cell
@@ -169,7 +169,7 @@ def train_src(
         cost=PredictorCost.of(predictor), config=cell_config, max_steps=config.max_steps
     )
     low, high = state_bounds(env.cell)
-    learner = nfq.NFQ(nfq.directions_3d(), low, high, config)
+    learner = nfq.NFQ(q_mlp.directions_3d(), low, high, config)
     return nfq.train(env, learner, seed=seed, progress=progress), env
 
 

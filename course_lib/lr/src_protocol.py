@@ -40,7 +40,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from course_lib.core import nfq, parallel, seeding
+from course_lib.core import nfq, parallel, q_mlp, seeding
 from course_lib.lr import short_range, success
 from course_lib.lr.activation import in_activation_area
 from course_lib.lr.cell import JacoCell
@@ -177,9 +177,9 @@ def select_policy(cell, result: nfq.TrainingResult, predictor, seed: int, p: SRC
     return {"table": table, "best": best["policy"], "all_success": len(full), "policy": chosen}
 
 
-def q_function(result: nfq.TrainingResult, weights: dict) -> nfq.QFunction:
+def q_function(result: nfq.TrainingResult, weights: dict) -> q_mlp.QFunction:
     """A kept policy's weights as a Q-function with the learner's actions and state scaling."""
-    q = nfq.QFunction(nfq.directions_3d(), result.learner.q.low, result.learner.q.high)
+    q = q_mlp.QFunction(q_mlp.directions_3d(), result.learner.q.low, result.learner.q.high)
     q.load_weights(weights)
     return q
 

@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 import torch
 
-from course_lib.core import nfq, paths, seeding
+from course_lib.core import nfq, paths, q_mlp, saved_policies, seeding
 from course_lib.lr import short_range, success
 from course_lib.lr.cell import JacoCell, JacoConfig
 from course_lib.lr.src_protocol import (
@@ -134,7 +134,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
 
     sel = select_policy(cell, result, predictor, seed, p)
     single = sel["policy"]
-    q = nfq.MeanQ([q_function(result, w) for w in result.policies]) if p.act_on_mean else single
+    q = q_mlp.MeanQ([q_function(result, w) for w in result.policies]) if p.act_on_mean else single
     controller = short_range.ShortRangeController(q, predictor)
     rng = streams.rng("final starts")
     finals = [
@@ -182,7 +182,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     meta_policy = {**meta, "policy": figures["src_policy"], "lr_selection_index": sel["best"]}
     meta_policy["nfq_config"] = nfq.config_dict(config)
     meta_policy["src_success_rate"] = figures["src_success_rate"]
-    nfq.save_policy(report.artifact(short_range.POLICY_PATH.name), q, meta_policy)
+    saved_policies.save_policy(report.artifact(short_range.POLICY_PATH.name), q, meta_policy)
     traj = [r for r in final.runs if r.success][:8]
     report.artifact(RESULTS_FILE.name).write_text(
         json.dumps(

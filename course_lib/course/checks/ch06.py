@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from course_lib.core import nfq
+from course_lib.core import nfq, q_mlp
 from course_lib.course import grading
 from course_lib.course.grading import Case
 from course_lib.lr.env import action_to_direction
@@ -137,7 +137,7 @@ def _greedy_cases() -> list[Case]:
     reference=lambda: reference_greedy_direction,
     wrong=[
         lambda: lambda q: action_to_direction(int(np.argmax(q))),  # argmax: rewards, not costs
-        lambda: lambda q: nfq.directions_3d()[np.argmin(q)][::-1],  # z fastest read as x
+        lambda: lambda q: q_mlp.directions_3d()[np.argmin(q)][::-1],  # z fastest read as x
         lambda: lambda q: np.array([int(np.argmin(q)) // 9, 0, 0]),  # index, not direction
     ],
 )
