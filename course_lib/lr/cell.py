@@ -21,10 +21,10 @@ Frames and units (metres, seconds, radians):
 Control (LR §VI-A): every 100 ms the tool moves ``speed`` m/s along each axis of an action
 a ∈ {−1, 0, 1}³, clipped to the travel limits: the working area, lengthened by ``travel_margin``
 (5 cm) at each end of its long side so that a bowl at ±15 cm can be grasped on either rim.
-Damped-least-squares IK on ``mj_jacSite`` turns the period's end point into joint targets
-(position and the hand's orientation relative to the base link); integrated-velocity servos
-plus velocity feed-forward track the straight joint-space ramp to them. Gravity compensation
-stands in for the Jaco's own controller.
+Damped-least-squares IK on ``mj_jacSite`` (:mod:`course_lib.lr.kinematics`) turns the period's
+end point into joint targets (position and the hand's orientation relative to the base link);
+integrated-velocity servos plus velocity feed-forward track the straight joint-space ramp to them.
+Gravity compensation stands in for the Jaco's own controller.
 """
 
 from __future__ import annotations
@@ -37,21 +37,17 @@ import numpy as np
 from course_lib.lr.config import (
     ARM_LINK_GROUP,
     N_ARM,
-    REACH_TOL,
     GraspOutcome,
     JacoConfig,
     Observation,
     Snapshot,
 )
+from course_lib.lr.kinematics import SEED_POSE, ToolKinematics
 from course_lib.lr.scene import build_model
-from course_lib.sim import ik
 from course_lib.sim.render import Camera
 from course_lib.vision import colour
 
 __all__ = ["GraspOutcome", "JacoCell", "JacoConfig", "Observation", "Snapshot", "action_towards"]
-
-# A pose with the hand pointing down over the area (IK seeds from here; wrist not singular).
-_SEED = np.array([1.756, 3.956, 1.37, -2.976, -0.645, 0.351])  # elbow up, at the area centre
 
 
 class JacoCell:
@@ -68,22 +64,16 @@ class JacoCell:
         self.render_table = render_table
         self.model = build_model(config)
         self.data = mujoco.MjData(self.model)
-        self._ik = mujoco.MjData(self.model)
         m = self.model
-        self._site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "arm/hand/gripsite")
-        self._b1 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "arm/b_1")
+        self._kinematics = kin = ToolKinematics(m)
+        self._site, self._b1, self._arm_q, self._arm_v = kin.site, kin.b1, kin.arm_q, kin.arm_v
         self._bowl = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "bowl")
         self._bowl_q = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "bowl")]
         self._bowl_v = m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "bowl")]
         self._table_cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "table")
         self._table_cam_quat0 = m.cam_quat[self._table_cam].copy()
-        arm = np.array([m.joint(f"arm/joint_{i}").id for i in range(1, N_ARM + 1)])
-        self._arm_q, self._arm_v = m.jnt_qposadr[arm], m.jnt_dofadr[arm]
         fingers = [m.joint(f"arm/hand/finger_{i}").id for i in (1, 2, 3)]
         self._finger_q = m.jnt_qposadr[fingers]
-        lim, limited = m.jnt_range[arm], m.jnt_limited[arm] > 0
-        self._q_lo = np.where(limited, lim[:, 0] + 0.02, -np.inf)
-        self._q_hi = np.where(limited, lim[:, 1] - 0.02, np.inf)
         self._origin = np.array([*config.area_centre, 0.0])
         self._hand_cam = self._sensor_camera("hand", config.hand_camera)
         self._hand_view = mujoco.MjvOption()  # the hand camera skips the links behind it
@@ -92,79 +82,16 @@ class JacoCell:
             self._sensor_camera("table", config.table_camera) if render_table else None
         )
         self._overview: dict[tuple, Camera] = {}
-        self._rel_rot = self._reference_orientation()
+        kin.fix_orientation(
+            self._origin + [0, 0, config.start_height],
+            self.data.qpos,
+            f"the area's centre (area_centre {config.area_centre})",
+        )
         # called with the cell after each reset and each control period (animation frames)
         self.recorder: Callable[[JacoCell], None] | None = None
         self.reset()
 
-    # ------------------------------------------------------------------ kinematics
-
-    def _reference_orientation(self) -> np.ndarray:
-        """Hand orientation relative to the base link b_1: pointing down, fingers closing along
-        the area's long side, at the area's centre (held fixed relative to θ0 from then on)."""
-        target = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # gripsite axes in world
-        centre = self._origin + [0, 0, self.config.start_height]
-        q = self._solve_ik(centre, _SEED, 200, target)
-        self._check_reached(centre, q, f"the area's centre (area_centre {self.config.area_centre})")
-        d = self._ik
-        d.qpos[self._arm_q] = q
-        mujoco.mj_kinematics(self.model, d)
-        return d.xmat[self._b1].reshape(3, 3).T @ target
-
-    def _check_reached(self, world_xyz: np.ndarray, q: np.ndarray, what: str) -> None:
-        """ValueError unless joint angles ``q`` put the tool within REACH_TOL of ``world_xyz``."""
-        d = self._ik
-        d.qpos[self._arm_q] = q
-        mujoco.mj_kinematics(self.model, d)
-        error = float(np.linalg.norm(d.site_xpos[self._site] - world_xyz))
-        if not error <= REACH_TOL:
-            raise ValueError(
-                f"{what} is out of the arm's reach: the IK leaves {error * 1e3:.1f} mm of error"
-            )
-
-    def _solve_ik(
-        self,
-        world_xyz: np.ndarray,
-        q_seed: np.ndarray,
-        iterations: int = 8,
-        absolute: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """Damped least squares (:mod:`course_lib.sim.ik`, λ = 0.01, ≤ 0.1 rad per iteration)
-        on the tool's position and its orientation relative to b_1 (or ``absolute``, world)."""
-        m, d = self.model, self._ik
-        d.qpos[:] = self.data.qpos
-        jacp, jacr, jacb = np.zeros((3, m.nv)), np.zeros((3, m.nv)), np.zeros((3, m.nv))
-
-        def residual(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            d.qpos[self._arm_q] = q
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            rot = d.site_xmat[self._site].reshape(3, 3)
-            want = (
-                absolute if absolute is not None else d.xmat[self._b1].reshape(3, 3) @ self._rel_rot
-            )
-            err = np.concatenate(
-                [world_xyz - d.site_xpos[self._site], 0.5 * np.cross(rot, want, axis=0).sum(axis=1)]
-            )
-            mujoco.mj_jacSite(m, d, jacp, jacr, self._site)
-            if absolute is None:  # the target orientation turns with the base joint
-                mujoco.mj_jacBody(m, d, None, jacb, self._b1)
-                jr = jacr - jacb
-            else:
-                jr = jacr
-            return err, np.vstack([jacp[:, self._arm_v], jr[:, self._arm_v]])
-
-        q, _ = ik.damped_least_squares(
-            residual,
-            q_seed,
-            damping=1e-4,
-            iterations=iterations,
-            tol=1e-6,
-            low=self._q_lo,
-            high=self._q_hi,
-            max_step=0.1,
-        )
-        return q
+    # ------------------------------------------------------------------ frames
 
     def _world(self, xyz) -> np.ndarray:
         return np.asarray(xyz, dtype=float) + self._origin
@@ -236,8 +163,8 @@ class JacoCell:
         tool_xyz = self._check_xyz(tool_xyz)
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        q = self._solve_ik(self._world(tool_xyz), _SEED, 200)
-        self._check_reached(
+        q = self._kinematics.solve(self._world(tool_xyz), SEED_POSE, d.qpos, 200)
+        self._kinematics.check_reached(
             self._world(tool_xyz), q, f"tool_xyz {tuple(tool_xyz.round(4).tolist())}"
         )
         d.qpos[self._arm_q] = q
@@ -339,7 +266,7 @@ class JacoCell:
         """One control period: IK to ``world_xyz``, then ramp the joints there."""
         duration = duration or self.config.control_period
         steps = round(duration / self.model.opt.timestep)
-        q1 = self._solve_ik(world_xyz, self._q_target)
+        q1 = self._kinematics.solve(world_xyz, self._q_target, self.data.qpos)
         # the servo targets (act) may have drifted from the last IK solution: aim from them
         qdot = (q1 - self.data.act[:N_ARM]) / (steps * self.model.opt.timestep)
         self._set_ctrl(qdot)
