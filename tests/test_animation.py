@@ -19,10 +19,10 @@ from PIL import Image
 from course_lib.core import servo
 from course_lib.lr import short_range
 from course_lib.lr.cell import action_towards
-from course_lib.reproduce import wh as R
 from course_lib.sim import animation as A
 from course_lib.wh import cell as wh
 from course_lib.wh import experiment as E
+from course_lib.wh import protocol, results, servo_runs
 
 FRAME = re.compile(r'frames\[(\d+)\] = "data:image/jpeg;base64,(.*?)"', re.S)
 
@@ -90,15 +90,15 @@ def test_an_empty_recording_cannot_be_animated_nor_restored():
 def wh_run():
     """The committed WH network servoing from one start, recorded."""
     cell = wh.WHCell(seed=5)
-    config = E.WHConfig()
+    config = protocol.WHConfig()
     cell.place(cell.reference)
     s_ref = E.goal_pattern(cell, config.goal_readings)
     rec = A.Recorder()
     with rec.watching(cell):
-        run = E.servo_run(
+        run = servo_runs.servo_run(
             cell,
-            servo.output_shift(R.load_network(), s_ref),
-            E.motion_si([4.0, -3.0, 2.0, 5.0, -4.0, 6.0]),
+            servo.output_shift(results.load_network(), s_ref),
+            protocol.motion_si([4.0, -3.0, 2.0, 5.0, -4.0, 6.0]),
             s_ref,
             cell.reference,
             config,

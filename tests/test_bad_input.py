@@ -647,18 +647,18 @@ def test_combined_fields(make, name):
 
 def test_wh_loaders_name_the_broken_file(tmp_path):
     from course_lib.core.artifacts import ArtifactError
-    from course_lib.reproduce import wh
+    from course_lib.wh import results
 
-    network, profiles = tmp_path / wh.NETWORK.name, tmp_path / wh.PROFILES.name
-    (tmp_path / wh.RESULTS.name).write_text('{"figures": {}}')
+    network, profiles = tmp_path / results.NETWORK.name, tmp_path / results.PROFILES.name
+    (tmp_path / results.RESULTS.name).write_text('{"figures": {}}')
     network.write_bytes(b"not a zip at all")
     with raises(ArtifactError, f"{network} is not a readable .npz file (expected a WH network)"):
-        wh.load_network(tmp_path)
+        results.load_network(tmp_path)
     with raises(FileNotFoundError, "expected a WH servo profiles"):
-        wh.load_results(tmp_path)
+        results.load_results(tmp_path)
     np.savez(profiles, pickled=np.array([{"a": 1}], dtype=object))
     with raises(ArtifactError, f"{profiles} is not a valid WH servo profiles"):
-        wh.load_results(tmp_path)  # an object array would need a pickle: refused
+        results.load_results(tmp_path)  # an object array would need a pickle: refused
 
 
 @pytest.mark.parametrize("seed", ["-1", "1.5", "x"])

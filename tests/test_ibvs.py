@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from course_lib.core import rotations
 from course_lib.wh import cell as wh
 from course_lib.wh import experiment as E
-from course_lib.wh import ibvs
+from course_lib.wh import ibvs, protocol, servo_runs
 
 
 @pytest.fixture(scope="module")
@@ -209,12 +209,12 @@ def test_calibrated_ibvs_servos_the_cell_to_the_reference(cell):
     """From a start 10 mm and 5° off, with the sensor noise on: converged, the pose within 1 mm
     and 1° (measured at noise seed 3: 0.35 mm, 0.51°, the noise floor: roll is seen only by the
     range finders' 10 mm lever)."""
-    config = E.WHConfig(report_step=30, max_steps=150)
+    config = protocol.WHConfig(report_step=30, max_steps=150)
     cell.place(cell.reference)
     s_ref = E.goal_pattern(cell, 5)
     f = ibvs.IBVSMapping.from_calibration(ibvs.wh_calibration(cell), s_ref)
-    start = E.motion_si([3.0, -2.0, 3.0, 6.0, -8.0, 3.0])
-    run = E.servo_run(cell, f, start, s_ref, cell.reference, config)
+    start = protocol.motion_si([3.0, -2.0, 3.0, 6.0, -8.0, 3.0])
+    run = servo_runs.servo_run(cell, f, start, s_ref, cell.reference, config)
     assert run.converged, run.reason
     dist, angle = run.pose_error()
     assert dist < 1.0 and angle < 1.0, (dist, angle)

@@ -6,6 +6,7 @@ import pytest
 
 from course_lib.core import seeding
 from course_lib.wh import experiment as E
+from course_lib.wh import protocol
 
 NAMES = {"samples": 1, "starts": 2, "weights": 3}
 
@@ -44,8 +45,8 @@ def test_bad_input_names_the_argument():
         seeding.Streams(0, NAMES).rng("start")
 
 
-def _tiny(**kw) -> E.WHConfig:
-    return E.WHConfig(
+def _tiny(**kw) -> protocol.WHConfig:
+    return protocol.WHConfig(
         test_samples=3, iterations=3, starts=2, report_step=2, max_steps=3, tol_window=1,
         goal_readings=1, **kw,
     )  # fmt: skip

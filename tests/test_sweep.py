@@ -9,7 +9,7 @@ import pytest
 
 from course_lib.reproduce import sweep
 from course_lib.reproduce.headlines import HEADLINES, Headline
-from course_lib.wh import experiment as E
+from course_lib.wh import protocol
 
 
 def test_seed_lists_and_ranges():
@@ -98,7 +98,7 @@ def test_a_seed_that_raises_is_returned_with_its_error(tmp_path):
     assert "no_such_option" in (tmp_path / "seed-3" / "log.txt").read_text()
 
 
-TINY_WH = E.WHConfig(
+TINY_WH = protocol.WHConfig(
     samples=12, test_samples=3, iterations=3, starts=2, report_step=2, max_steps=3,
     tol_window=1, goal_readings=1,
 )  # fmt: skip

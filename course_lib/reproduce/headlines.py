@@ -41,7 +41,7 @@ _ROTATIONS = [
     Headline("near_reference_relative_error/sixd", "6-D: relative error ≤ 5°"),
 ]
 
-# WH Table II's other methods on the same starts (condition keys of wh_experiment.run_experiment)
+# WH Table II's other methods on the same starts (condition keys of wh.results.WHResult)
 _WH_METHODS = {
     "linear_output_shift": "linear map",
     "broyden": "Broyden",

@@ -31,8 +31,9 @@ sensors work.
 
 Steps 1–4 live in :mod:`course_lib.wh.protocol` (config and data), :mod:`course_lib.wh.mappings`,
 :mod:`course_lib.wh.servo_runs`, :mod:`course_lib.wh.baselines` and :mod:`course_lib.wh.summary`
-(Table II's bookkeeping); this module runs the whole protocol (:func:`run_experiment`) and the
-checks around it (tracking, fault demonstrations).
+(Table II's bookkeeping); this module runs the whole protocol (:func:`run_experiment`, whose
+result is :class:`course_lib.wh.results.WHResult`) and the checks around it (tracking, fault
+demonstrations).
 """
 
 from __future__ import annotations
@@ -50,26 +51,20 @@ from course_lib.core import nets, seeding, servo
 from course_lib.vision import blobs
 from course_lib.wh import cell as wh
 from course_lib.wh import ibvs
-
-# The protocol's parts live in their own modules; their names stay importable from here.
-from course_lib.wh.baselines import (  # noqa: F401
-    broyden_run,
-)
+from course_lib.wh.baselines import broyden_run
 from course_lib.wh.cell import WHCell, WHCellConfig
-from course_lib.wh.mappings import (  # noqa: F401
+from course_lib.wh.mappings import (
     LinearMapping,
     NetworkMapping,
     Normaliser,
-    jittered,
     rms_percent,
     sensor_spread,
     train,
     training_set,
 )
-from course_lib.wh.protocol import (  # noqa: F401
+from course_lib.wh.protocol import (
     STREAMS,
     WHConfig,
-    collect,
     collect_usable,
     far_enough,
     feature_errors,
@@ -77,24 +72,9 @@ from course_lib.wh.protocol import (  # noqa: F401
     motion_si,
     sample_motions,
 )
-from course_lib.wh.servo_runs import (  # noqa: F401
-    Run,
-    Settled,
-    WHStep,
-    first_settled,
-    never,
-    servo_run,
-    step_angle,
-    wh_step,
-)
-from course_lib.wh.summary import (  # noqa: F401
-    PAPER,
-    TABLE_II_PAPER,
-    mean_features,
-    miscalibration_key,
-    pad,
-    summarise,
-)
+from course_lib.wh.results import Learning, WHResult
+from course_lib.wh.servo_runs import Run, Settled, servo_run, wh_step
+from course_lib.wh.summary import mean_features, miscalibration_key, pad, summarise
 
 # ---------------------------------------------------------------- the whole protocol
 
@@ -125,8 +105,8 @@ def run_experiment(
     seed: int = 0,
     cell_config: WHCellConfig | None = None,
     progress: bool = False,
-) -> tuple[dict, dict]:
-    """The full protocol; returns (figures for the report and JSON, arrays for the figures).
+) -> tuple[WHResult, dict]:
+    """The full protocol; returns the result and the arrays of the figures.
 
     ``progress`` shows tqdm bars on stderr.
     """
@@ -139,7 +119,6 @@ def run_experiment(
     streams = seeding.Streams(seed, STREAMS)
     cell = WHCell(cell_config or WHCellConfig(), seed=streams.int_seed("sample noise"))
     noisy_cfg = cell.config
-    figures: dict = {}
     arrays: dict = {}
 
     say(f"collecting {config.samples} + {config.test_samples} samples")
@@ -158,7 +137,7 @@ def run_experiment(
     net, history, norm = train(S_fit, M_fit, config, streams.int_seed("weights"))
     linear = LinearMapping.fit(S_fit, M_fit, norm)
     plain, _, plain_norm = train(S_train, M_train, config, streams.int_seed("weights"))
-    figures.update(
+    learning = Learning(
         train_samples=int(len(S_train)),
         fitted_rows=int(len(S_fit)),
         sensor_spread=spread.tolist(),
@@ -176,7 +155,7 @@ def run_experiment(
     cell.place(cell.reference)
     s_ref_single = cell.sense()  # one noisy look at the reference
     s_ref = goal_pattern(cell, config.goal_readings)  # S_ref as the servo uses it
-    figures["network_offset_at_reference"] = motion_deg_mm(net(s_ref)).round(4).tolist()
+    offset = motion_deg_mm(net(s_ref)).round(4).tolist()
     s_true = cell.read(noise=False).vector  # the noise-free reference pattern
     say(f"drawing {config.starts} starts at least {config.start_min_error} (px, px, mm) away")
     _, starts, start_rejected = collect_usable(
@@ -187,7 +166,6 @@ def run_experiment(
         accept=far_enough(s_true, config),
         noise=False,
     )
-    figures["start_draws_rejected"] = start_rejected
     s_scale = norm.s_std
 
     def runs_of(name: str, make_run: Callable[[np.ndarray], Run]) -> list[Run]:
@@ -283,49 +261,6 @@ def run_experiment(
         **{miscalibration_key(n): summarise(r, config) for n, r in miscal_runs.items()},
         "outside_start": summarise([outside], config),
     }
-    mlp, free, goal = (
-        conditions[k] for k in ("mlp_output_shift", "mlp_noise_free", "mlp_new_goal")
-    )
-    inp = conditions["mlp_input_shift"]
-    figures.update(
-        starts=config.starts,
-        converged_fraction=mlp["converged_fraction"],
-        image_error_px_start_mean=mlp["image_error_px_start"],
-        range_error_mm_start_mean=mlp["range_error_mm_start"],
-        image_error_px_mean=mlp["image_error_px_step"],
-        range_error_mm_mean=mlp["range_error_mm_step"],
-        steps_to_converge_median=mlp["steps_median"],
-        image_error_px_converged=mlp.get("image_error_px_converged"),
-        range_error_mm_converged=mlp.get("range_error_mm_converged"),
-        pose_error_mm_mean=mlp.get("pose_error_mm_step"),
-        pose_error_deg_mean=mlp.get("pose_error_deg_step"),
-        image_error_px_noise_free=free["image_error_px_step"],
-        range_error_mm_noise_free=free["range_error_mm_step"],
-        image_error_px_noise_free_converged=free.get("image_error_px_converged"),
-        range_error_mm_noise_free_converged=free.get("range_error_mm_converged"),
-        noise_free_converged_fraction=free["converged_fraction"],
-        noise_free_steps_median=free["steps_median"],
-        new_goal_image_error_px_mean=goal["image_error_px_step"],
-        new_goal_range_error_mm_mean=goal["range_error_mm_step"],
-        new_goal_converged_fraction=goal["converged_fraction"],
-        new_goal_pose_error_mm=goal.get("pose_error_mm_step"),
-        new_goal_pose_error_deg=goal.get("pose_error_deg_step"),
-        input_shift_converged_fraction=inp["converged_fraction"],
-        input_shift_steps_median=inp["steps_median"],
-        linear_baseline_converged_fraction=conditions["linear_output_shift"]["converged_fraction"],
-        broyden_converged_fraction=conditions["broyden"]["converged_fraction"],
-        ibvs_converged_fraction=conditions["ibvs"]["converged_fraction"],
-        ibvs_image_error_px_mean=conditions["ibvs"]["image_error_px_step"],
-        ibvs_range_error_mm_mean=conditions["ibvs"]["range_error_mm_step"],
-        miscalibrations=[
-            {"name": n, "key": miscalibration_key(n), "focal_scale": f, "hand_eye_deg": list(r)}
-            for n, f, r in config.miscalibrations
-        ],
-        outside_start_converged=outside.converged,
-        outside_start_image_error_px=float(outside.image_error()[-1]),
-        outside_start_range_error_mm=float(outside.range_error()[-1]),
-        faults={k: v["reason"] for k, v in faults.items()},
-    )
     k = config.report_step
     arrays.update(
         starts=starts,
@@ -351,14 +286,27 @@ def run_experiment(
         )
     for name, demo in faults.items():
         arrays[f"fault_{name}_image_error"] = demo["image_error"]
-    figures["conditions"] = conditions
-    figures["fault_demos"] = {
-        k: {kk: vv for kk, vv in v.items() if kk != "image_error"} for k, v in faults.items()
-    }
-    figures["tracking_error_mm"] = tracking_error(cell, config, streams.rng("tracking"))
-    figures["seconds"] = round(time.perf_counter() - t0, 1)
+    result = WHResult(
+        learning=learning,
+        network_offset_at_reference=offset,
+        start_draws_rejected=start_rejected,
+        starts=config.starts,
+        conditions=conditions,
+        miscalibrations=[
+            {"name": n, "key": miscalibration_key(n), "focal_scale": f, "hand_eye_deg": list(r)}
+            for n, f, r in config.miscalibrations
+        ],
+        outside_start_converged=outside.converged,
+        outside_start_image_error_px=float(outside.image_error()[-1]),
+        outside_start_range_error_mm=float(outside.range_error()[-1]),
+        fault_demos={
+            k: {kk: vv for kk, vv in v.items() if kk != "image_error"} for k, v in faults.items()
+        },
+        tracking_error_mm=tracking_error(cell, config, streams.rng("tracking")),
+        seconds=round(time.perf_counter() - t0, 1),
+    )
     cell.close()
-    return figures, arrays
+    return result, arrays
 
 
 def tracking_error(cell: WHCell, config: WHConfig, rng: np.random.Generator, n: int = 50) -> dict:

@@ -9,7 +9,7 @@ import numpy as np
 from course_lib.core import nets, rotations
 from course_lib.course import grading
 from course_lib.course.grading import Case
-from course_lib.wh import experiment as E
+from course_lib.wh import mappings, protocol, servo_runs
 
 CHAPTER = "04"
 
@@ -115,7 +115,7 @@ def _one_cap(motion):  # one cap on the whole 6-vector
 
 
 def _step_cases() -> list[Case]:
-    step = E.WHStep()
+    step = servo_runs.WHStep()
     motions = [
         ("small: passes unchanged", [0.002, -0.003, 0.001, 1e-4, 2e-4, -3e-4]),
         ("large rotation, small translation", [0.6, 0.7, -0.2, 1e-4, 0.0, 2e-4]),
@@ -128,7 +128,7 @@ def _step_cases() -> list[Case]:
 
 @grading.exercise(
     CHAPTER,
-    reference=lambda: E.WHStep(),
+    reference=lambda: servo_runs.WHStep(),
     wrong=[
         lambda: _componentwise,
         lambda: _rpy_scaled,
@@ -146,12 +146,12 @@ def check_wh_step(answer, quiet: bool = False) -> grading.CheckResult:
 # ---------------------------------------------------------------- 3. output shift, 12-D
 
 
-def _network() -> E.NetworkMapping:
+def _network() -> mappings.NetworkMapping:
     rng = np.random.default_rng(4)
     S = rng.normal(0, 5, (40, 12)) + 50
-    M = rng.uniform(-1, 1, (40, 6)) * E.WHConfig().motion_range
+    M = rng.uniform(-1, 1, (40, 6)) * protocol.WHConfig().motion_range
     model = nets.mlp([12, 100, 6], hidden="sigmoid", seed=4)
-    return E.NetworkMapping.from_model(model, E.Normaliser.fit(S, M))
+    return mappings.NetworkMapping.from_model(model, mappings.Normaliser.fit(S, M))
 
 
 def _shift_cases() -> list[Case]:
