@@ -20,6 +20,7 @@ from course_lib.core import servo
 from course_lib.lr import short_range
 from course_lib.lr.cell import action_towards
 from course_lib.sim import animation as A
+from course_lib.sim import clips
 from course_lib.wh import cell as wh
 from course_lib.wh import experiment as E
 from course_lib.wh import protocol, results, servo_runs
@@ -55,7 +56,7 @@ def test_frame_indices_reject_bad_counts():
 def test_encoded_frames_play_in_update_order():
     fig, ax = plt.subplots(figsize=(1, 1), dpi=40)
     im = ax.imshow(np.zeros((4, 4)), cmap="gray", vmin=0, vmax=9)
-    clip = A.animate(fig, lambda k: im.set_data(np.full((4, 4), k)), 10)
+    clip = clips.animate(fig, lambda k: im.set_data(np.full((4, 4), k)), 10)
     frames = embedded_frames(clip.html)
     assert len(frames) == 10 == len(clip.frames)
     means = [np.asarray(f.convert("L"), float).mean() for f in frames]
@@ -66,13 +67,13 @@ def test_clip_size_cap_and_bad_arguments():
     fig, ax = plt.subplots(figsize=(2, 2), dpi=50)
     im = ax.imshow(np.random.default_rng(0).random((50, 50)))
     with pytest.raises(ValueError, match="max_bytes"):
-        A.animate(fig, lambda k: im.set_data(np.roll(im.get_array(), k, 0)), 5, max_bytes=2000)
+        clips.animate(fig, lambda k: im.set_data(np.roll(im.get_array(), k, 0)), 5, max_bytes=2000)
     with pytest.raises(ValueError, match="n_frames"):
-        A.animate(fig, lambda k: None, 0)
+        clips.animate(fig, lambda k: None, 0)
     with pytest.raises(ValueError, match="fps"):
-        A.animate(fig, lambda k: None, 3, fps=0)
+        clips.animate(fig, lambda k: None, 3, fps=0)
     with pytest.raises(ValueError, match="frames must name"):
-        A.animate(fig, lambda k: None, 3, frames=[0, 1])
+        clips.animate(fig, lambda k: None, 3, frames=[0, 1])
     plt.close(fig)
 
 
@@ -128,7 +129,7 @@ def test_wh_clip_shows_the_chosen_frames_within_the_size_cap(wh_run):
     assert clip.frames == tuple(A.frame_indices(len(rec), 12))
     frames = embedded_frames(clip.html)
     assert len(frames) == 12
-    assert clip.nbytes < A.MAX_BYTES
+    assert clip.nbytes < clips.MAX_BYTES
     with pytest.raises(ValueError, match="curve"):
         A.animate_run(rec, [], [A.Curve(run.image_error()[:-1], "short")])
 
@@ -184,9 +185,9 @@ def test_jaco_recording_follows_the_run_and_leaves_the_physics_unchanged(hand_ce
 def test_a_clip_needs_no_display():
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "MPLBACKEND")}
     code = (
-        "import matplotlib, matplotlib.pyplot as plt; from course_lib.sim import animation as A; "
+        "import matplotlib, matplotlib.pyplot as plt; from course_lib.sim import clips; "
         "fig, ax = plt.subplots(); line, = ax.plot([0, 1]); "
-        "c = A.animate(fig, lambda k: line.set_ydata([k, 1]), 3); "
+        "c = clips.animate(fig, lambda k: line.set_ydata([k, 1]), 3); "
         "print(matplotlib.get_backend().lower(), len(c.frames))"
     )
     out = subprocess.run(

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from course_lib.core import servo
-from course_lib.sim.animation import MAX_BYTES
+from course_lib.sim.clips import MAX_BYTES
 from course_lib.wh import cobweb as cw
 from course_lib.wh import toy_worlds as m1
 

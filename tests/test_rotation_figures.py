@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from course_lib.core import rotations as rot
-from course_lib.sim.animation import MAX_BYTES
+from course_lib.sim.clips import MAX_BYTES
 from course_lib.wh import rotation_figures as figs
 
 

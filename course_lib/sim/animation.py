@@ -4,11 +4,9 @@ A :class:`Recorder` attached to a cell (``with recorder.watching(cell): ...``) k
 state after every placement and control period: a few hundred floats, no rendering, and the
 run's physics stays bit for bit the same. :func:`animate_run` then renders only the frames it
 shows (at most ``max_frames``, evenly spread, first and last included) into synchronised panels:
-scene cameras, sensor cameras with their detected features, curves with a moving marker.
-:func:`animate` turns any ``update(k)`` of a matplotlib figure into a :class:`Clip`, encoded by
-matplotlib's ``FuncAnimation.to_jshtml`` (no ffmpeg; JPEG frames keep a clip small). A clip
-displays itself in a notebook and writes a GIF (Pillow) or an MP4 (when ffmpeg is installed).
-Everything runs headless: MuJoCo through EGL, matplotlib through Agg.
+scene cameras, sensor cameras with their detected features, curves with a moving marker, and
+encodes them as a :class:`course_lib.sim.clips.Clip`. Everything runs headless: MuJoCo through
+EGL, matplotlib through Agg.
 """
 
 from __future__ import annotations
@@ -17,23 +15,20 @@ import contextlib
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import matplotlib as mpl
 import matplotlib.pyplot as plt
 import mujoco
 import numpy as np
-from matplotlib import animation as mpl_animation
 from matplotlib.figure import Figure
 
+from course_lib.sim.clips import MAX_BYTES, Clip, animate
 from course_lib.sim.render import Camera
 
 if TYPE_CHECKING:
     from course_lib.lr.cell import JacoCell
 from course_lib.vision import blobs, colour
 
-MAX_BYTES = 2_000_000  # a clip's HTML above this raises: lower max_frames, the size or dpi
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, act, mocap: enough to render
 
 
@@ -128,89 +123,6 @@ def frame_indices(n: int, max_frames: int) -> np.ndarray:
     if k == 1:
         return np.array([n - 1])
     return np.unique(np.round(np.linspace(0, n - 1, k)).astype(int))
-
-
-# ---------------------------------------------------------------- clips
-
-
-@dataclass
-class Clip:
-    """An encoded animation: displays inline (``_repr_html_``), writes GIF/MP4 with :meth:`save`."""
-
-    html: str
-    frames: tuple[int, ...]  # recorded frame (or update) indices, in playing order
-    seconds: float  # wall time spent rendering (MuJoCo, matplotlib) and encoding
-    animation: mpl_animation.FuncAnimation
-    fps: float
-
-    def _repr_html_(self) -> str:
-        return self.html
-
-    @property
-    def nbytes(self) -> int:
-        return len(self.html.encode())
-
-    def summary(self) -> str:
-        return f"{len(self.frames)} frames, {self.nbytes / 1e3:.0f} kB, {self.seconds:.1f} s"
-
-    def save(self, path: str | Path) -> Path:
-        """Write the clip as ``.gif`` (Pillow) or ``.mp4`` (needs ffmpeg on the PATH)."""
-        path = Path(path)
-        # matplotlib's stubs type fps as int; the writers take a float
-        if path.suffix == ".gif":
-            writer: mpl_animation.AbstractMovieWriter = mpl_animation.PillowWriter(fps=self.fps)  # type: ignore[arg-type]
-        elif path.suffix == ".mp4":
-            if not mpl_animation.writers.is_available("ffmpeg"):
-                raise RuntimeError("writing .mp4 needs ffmpeg (Debian: apt install ffmpeg)")
-            writer = mpl_animation.FFMpegWriter(fps=self.fps)  # type: ignore[arg-type]
-        else:
-            raise ValueError(f"path must end in .gif or .mp4, got {path.name!r}")
-        self.animation.save(path, writer=writer)
-        return path
-
-
-def animate(
-    fig: Figure,
-    update: Callable[[int], Any],
-    n_frames: int,
-    fps: float = 8.0,
-    max_bytes: int = MAX_BYTES,
-    frames: Sequence[int] | np.ndarray | None = None,
-) -> Clip:
-    """Encode ``update(0) … update(n_frames − 1)`` of ``fig`` as a looping JS player.
-
-    ``frames`` names what each update shows (default ``range(n_frames)``); ``fig`` is closed
-    afterwards, so the notebook does not draw it a second time. Raises ValueError when the
-    HTML exceeds ``max_bytes``.
-    """
-    if int(n_frames) < 1:
-        raise ValueError(f"n_frames must be ≥ 1, got {n_frames!r}")
-    if not fps > 0:
-        raise ValueError(f"fps must be positive, got {fps!r}")
-    shown = tuple(range(n_frames)) if frames is None else tuple(int(i) for i in frames)
-    if len(shown) != n_frames:
-        raise ValueError(f"frames must name {n_frames} frames, got {len(shown)}")
-    t0 = time.perf_counter()
-    anim = mpl_animation.FuncAnimation(
-        fig, update, frames=n_frames, interval=1e3 / fps, repeat=True, blit=False
-    )
-    canvas = fig.canvas
-    # FuncAnimation redraws the canvas after each update and savefig draws it again for the
-    # frame: skipping the first draw halves the cost
-    canvas.draw_idle = lambda *args, **kwargs: None  # type: ignore[method-assign]
-    try:
-        with mpl.rc_context({"animation.frame_format": "jpeg", "animation.embed_limit": 50.0}):
-            html = anim.to_jshtml(fps=fps, default_mode="loop")  # type: ignore[arg-type]
-    finally:
-        del canvas.draw_idle
-        plt.close(fig)
-    clip = Clip(html, shown, time.perf_counter() - t0, anim, fps)
-    if clip.nbytes > max_bytes:
-        raise ValueError(
-            f"the clip has {clip.nbytes} bytes, above max_bytes={max_bytes}: "
-            "show fewer frames or a smaller figure"
-        )
-    return clip
 
 
 # ---------------------------------------------------------------- panels of a robot run

@@ -93,8 +93,8 @@ def plot_cobweb(ax, web: Cobweb, n: int, legend: bool = True) -> np.ndarray:
 
 def animate_cobweb(webs: Sequence[Cobweb], n: int = 16, fps: float = 3.0, dpi: int = 64):
     """The cobwebs side by side as a clip, one recursion step per frame (frame 0: the start).
-    Returns an ``animation.Clip`` and each panel's stations."""
-    from course_lib.sim import animation
+    Returns an ``clips.Clip`` and each panel's stations."""
+    from course_lib.sim import clips
 
     if not webs:
         raise ValueError("give at least one Cobweb")
@@ -114,7 +114,7 @@ def animate_cobweb(webs: Sequence[Cobweb], n: int = 16, fps: float = 3.0, dpi: i
             head.set_data([xs[k]], [xs[k]])
         title.set_text(f"station n = {k}")
 
-    return animation.animate(fig, update, n + 1, fps=fps), runs
+    return clips.animate(fig, update, n + 1, fps=fps), runs
 
 
 def plot_cobwebs(webs: Sequence[Cobweb], n: int = 16, panel_inches: float = 3.2):

@@ -172,8 +172,8 @@ def animate_gimbal_sweep(
 ):
     """The gimbal-lock sweep as a clip: the frame of :func:`gimbal_path` in 3-D (left) and its
     roll, pitch and yaw along the turn (right, a marker at the frame). Returns an
-    ``animation.Clip`` and the shown turns (deg)."""
-    from course_lib.sim import animation
+    ``clips.Clip`` and the shown turns (deg)."""
+    from course_lib.sim import clips
 
     low, high = map(float, turn_range_deg)
     if not low < high:
@@ -226,4 +226,4 @@ def animate_gimbal_sweep(
         angles = ", ".join(f"{a:+.0f}°" for a in rpy[i])
         title.set_text(f"turn t = {shown[i]:+.0f}°: roll, pitch, yaw = {angles}")
 
-    return animation.animate(fig, update, len(shown), fps=fps), shown
+    return clips.animate(fig, update, len(shown), fps=fps), shown
