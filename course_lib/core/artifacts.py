@@ -9,11 +9,16 @@ wrong shape, torch's ``state_dict`` mismatch) into an :class:`ArtifactError` tha
 and the artifact expected. :func:`array` and :func:`metadata` read one entry with its checks:
 NaN weights are refused here rather than found later as a policy that picks action 0
 everywhere.
+
+:func:`provenance` is what every artifact says about how it was made: ``{"seed", "command",
+"versions"}``, with :func:`versions` of Python and the packages that made it.
 """
 
 from __future__ import annotations
 
+import importlib
 import json
+import platform
 import zipfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -23,6 +28,23 @@ from typing import Any
 import numpy as np
 
 from course_lib.core import validate
+
+# import name → the name an artifact's versions give it
+_PACKAGE_NAMES = {"cv2": "opencv"}
+
+
+def versions(*packages: str) -> dict[str, str]:
+    """Python's version and each package's (import names, in the order given)."""
+    out = {"python": platform.python_version()}
+    for name in packages:
+        out[_PACKAGE_NAMES.get(name, name)] = importlib.import_module(name).__version__
+    return out
+
+
+def provenance(seed: int, command: str, *packages: str) -> dict:
+    """How an artifact was made: the seed, the command that remakes it (``command --seed N``)
+    and the versions of Python and ``packages``."""
+    return {"seed": seed, "command": f"{command} --seed {seed}", "versions": versions(*packages)}
 
 
 class ArtifactError(ValueError):

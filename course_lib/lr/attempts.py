@@ -4,7 +4,6 @@ summary of a set of attempts (success rate with its Wilson interval, times, outc
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -12,6 +11,7 @@ import numpy as np
 import torch
 
 from course_lib.core import parallel
+from course_lib.core.progress import bar
 from course_lib.lr import combined, long_range
 from course_lib.lr.handover import (
     ScriptedSRC,
@@ -21,13 +21,6 @@ from course_lib.lr.handover import (
     scripted_short_range,
 )
 from course_lib.lr.types import Cell
-
-
-def progress_bar(items, desc: str, enabled: bool = True, **kwargs):
-    """tqdm on stderr, cleared when done; ``enabled=False``: the items as they are."""
-    from tqdm import tqdm
-
-    return tqdm(items, desc=desc, file=sys.stderr, leave=False, disable=not enabled, **kwargs)
 
 
 def summarise_attempts(attempts: list[combined.Attempt]) -> dict:
@@ -123,7 +116,8 @@ def run_jobs(
     workers = parallel.default_workers() if workers is None else workers
     if workers == 1 or len(jobs) <= 1:
         return [
-            run_job(cell, model, short.controller, j) for j in progress_bar(jobs, desc, progress)
+            run_job(cell, model, short.controller, j)
+            for j in bar(jobs, desc, enabled=progress, leave=False)
         ]
     scripted = isinstance(short.controller, ScriptedSRC)  # it reads its own cell: rebuilt there
     return parallel.map_ordered(
@@ -138,7 +132,7 @@ def run_jobs(
             None if scripted else short.controller,
             torch.get_num_threads(),
         ),
-        progress=lambda r, **kw: progress_bar(r, desc, progress, **kw),
+        progress=lambda r, **kw: bar(r, desc, enabled=progress, leave=False, **kw),
     )
 
 

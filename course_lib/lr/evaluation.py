@@ -11,12 +11,12 @@ from typing import Any
 import numpy as np
 
 from course_lib.core import seeding
+from course_lib.core.progress import bar
 from course_lib.lr import combined, long_range
 from course_lib.lr.activation import ACTIVATION
 from course_lib.lr.attempts import (
     AttemptJob,
     attempt_jobs,
-    progress_bar,
     run_jobs,
     summarise_attempts,
 )
@@ -125,7 +125,9 @@ def train_and_evaluate_lrc(
     """LR §VII: collect the pairs on the sweep, train, test on held-out pairs and on the grid."""
     config = replace(config or long_range.LRCConfig(), seed=seed)
     t0 = time.perf_counter()
-    pairs = long_range.collect_pairs(cell, config, progress=lambda x: progress_bar(x, "LRC pairs"))
+    pairs = long_range.collect_pairs(
+        cell, config, progress=lambda x: bar(x, "LRC pairs", leave=False)
+    )
     t_collect = time.perf_counter() - t0
     t0 = time.perf_counter()
     model = long_range.train_lrc(pairs, config)
@@ -143,7 +145,7 @@ def train_and_evaluate_lrc(
         cell, len(grid), seeding.Streams(seed, STREAMS).rng("lrc_starts"), protocol.start_z_min
     )
     moves = long_range.evaluate_lrc(
-        cell, model, grid, starts, progress=lambda x: progress_bar(x, "LRC moves")
+        cell, model, grid, starts, progress=lambda x: bar(x, "LRC moves", leave=False)
     )
     dist = np.array([m.hand_distance for m in moves])
     finite = dist[np.isfinite(dist)]

@@ -21,13 +21,13 @@ LRC on the full sweep. Random draws come from the named streams of :data:`STREAM
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from course_lib.core import seeding, validate
+from course_lib.core.progress import bar
 from course_lib.lr import combined, evaluation, handover, long_range
 from course_lib.lr.activation import ACTIVATION, in_activation_area
 from course_lib.lr.types import Cell
@@ -90,12 +90,6 @@ REDUCED = ProbeProtocol(
     replicates=1,
     attempts=2,
 )
-
-
-def _progress(items, desc: str):
-    from tqdm import tqdm
-
-    return tqdm(items, desc=desc, file=sys.stderr, leave=False, mininterval=2.0)
 
 
 def directions(n: int) -> np.ndarray:
@@ -196,7 +190,7 @@ def fig6_probes(
     units = directions(p.bias_directions)
 
     bias: dict[str, Any] = {}
-    for b in _progress(p.biases, "Fig. 6, LRC bias"):
+    for b in bar(p.biases, "Fig. 6, LRC bias", leave=False):
         runs = []
         for u in units[:1] if b == 0 else units:
             probe = long_range.OffsetLRC(model, b * u, lo, hi)
@@ -211,7 +205,7 @@ def fig6_probes(
         }
 
     sizes: dict[str, Any] = {}
-    for n in _progress(p.train_sizes, "Fig. 6, fewer pairs"):
+    for n in bar(p.train_sizes, "Fig. 6, fewer pairs", leave=False):
         runs = []
         for k in range(p.train_draws):
             model_k, err = lrcs.get(min(n, full), k)
@@ -321,7 +315,7 @@ def handover_probe(
             for mode, settle in MODES.items():
                 config = combined.CombinedConfig(settle_first=settle)
                 attempts = []
-                for i in _progress(range(p.attempts), f"rep {r}, {condition}, {mode}"):
+                for i in bar(range(p.attempts), f"rep {r}, {condition}, {mode}", leave=False):
                     cell.reset(tool_xyz=starts[i], bowl_xy=bowls[i])
                     controller: Any = model
                     see = None

@@ -33,14 +33,13 @@ evaluation and the Fig. 5 failure map, with the sizes of :class:`SRCProtocol`.
 from __future__ import annotations
 
 import dataclasses
-import sys
 from dataclasses import dataclass
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from course_lib.core import nfq, parallel, q_mlp, seeding
+from course_lib.core.progress import bar as progress
 from course_lib.lr import short_range, success
 from course_lib.lr.activation import in_activation_area
 from course_lib.lr.cell import JacoCell, JacoConfig
@@ -114,10 +113,6 @@ class SRCProtocol:
         success.check_heights(self.heights)
         if not (self.final_bowls and self.map_bowls and self.map_dx and self.map_dy):
             raise ValueError("final_bowls, map_bowls, map_dx and map_dy must not be empty")
-
-
-def progress(iterable=None, **kw):
-    return tqdm(iterable, file=sys.stderr, mininterval=2.0, **kw)
 
 
 def gate(p: SRCProtocol) -> tuple[float, float] | None:

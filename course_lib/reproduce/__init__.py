@@ -8,13 +8,15 @@ from __future__ import annotations
 
 import importlib
 import json
-import sys
+import logging
 import time
 from collections.abc import Mapping
 from typing import Any
 
-from course_lib.core import paths
+from course_lib.core import paths, progress
 from course_lib.reproduce.report import Report
+
+LOG = logging.getLogger(__name__)
 
 # section name -> (module, title). Order is the report's order.
 SECTIONS: dict[str, tuple[str, str]] = {
@@ -79,20 +81,21 @@ def run(
     artifacts under ``root/artifacts``, or over the committed ones in ``course_lib/data`` with
     ``update_artifacts``; return {section: figures}. ``options[section]`` are keyword arguments
     of that section's ``run`` (e.g. a reduced ``protocol``)."""
+    progress.show_messages()
     root = paths.reports(root)
     artifacts = paths.DATA if update_artifacts else root / "artifacts"
     results: dict[str, dict] = {}
     for section in resolve(name):
         module, title = SECTIONS[section]
         t0 = time.perf_counter()
-        print(f"== reproduce {section}: {title}", file=sys.stderr)
+        LOG.info(f"== reproduce {section}: {title}")
         report = Report(section, title, root, artifacts)
         kwargs = (options or {}).get(section, {})
         figures = importlib.import_module(module).run(seed=seed, report=report, **kwargs)
         figures.setdefault("seconds", round(time.perf_counter() - t0, 1))
         report.text(f"Seed {seed}; {figures['seconds']} s on this machine.")
         path = report.write()
-        print(f"   wrote {path}", file=sys.stderr)
+        LOG.info(f"   wrote {path}")
         results[section] = figures
     _write_index(root)
     return results

@@ -9,13 +9,11 @@ stable the outcomes are under small perturbations of the start pose.
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 from scipy import ndimage
-from tqdm import tqdm
 
 from course_lib.core import paths
+from course_lib.core.progress import bar
 from course_lib.lr.cell import JacoCell
 from course_lib.lr.grasp_map import GraspMap, grasp_map, grasp_tests
 from course_lib.reproduce.report import Report
@@ -78,7 +76,7 @@ def stability(
 
 
 def _progress(desc: str):
-    return lambda results, **kw: tqdm(results, desc=desc, file=sys.stderr, **kw)
+    return lambda results, **kw: bar(results, desc, **kw)
 
 
 def plot_map(gm: GraspMap, wall_radius=(0.061, 0.065)):

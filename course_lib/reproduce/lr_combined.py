@@ -25,14 +25,12 @@ that reads the true bowl position is used and the JSON says so (``src_kind``).
 from __future__ import annotations
 
 import json
-import platform
 import time
 from dataclasses import asdict
 
 import numpy as np
-import torch
 
-from course_lib.core import paths
+from course_lib.core import artifacts, paths
 from course_lib.lr import long_range
 from course_lib.lr.activation import ACTIVATION
 from course_lib.lr.evaluation import (
@@ -46,6 +44,7 @@ LRC_WEIGHTS = paths.DATA / "lrc_weights.npz"
 LRC_PAIRS = paths.DATA / "lrc_pairs.npz"
 RESULTS = paths.DATA / "lr_combined_results.json"
 COMMAND = "python -m course_lib reproduce lr-combined"
+PACKAGES = ("numpy", "torch", "mujoco", "course_lib")  # whose versions the artifacts record
 
 PAPER = {
     "lrc_pairs": 758,
@@ -55,20 +54,6 @@ PAPER = {
     "pursuit_radius_m": 0.10,  # LR §VIII-A, 2.1 cm/s
     "robust_max_camera_error_deg": 3.5,  # LR §VIII-B
 }
-
-
-def versions() -> dict:
-    import mujoco
-
-    import course_lib
-
-    return {
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "torch": torch.__version__,
-        "mujoco": mujoco.__version__,
-        "course_lib": course_lib.__version__,
-    }
 
 
 def headline(lrc_res: dict, comb: dict, short: ShortRange, seconds: float) -> dict:
@@ -231,7 +216,7 @@ def run(
     seconds = time.perf_counter() - t0
     figures = headline(lrc_res, comb, short, seconds)
 
-    meta = {"seed": seed, "command": f"{COMMAND} --seed {seed}", "versions": versions()}
+    meta = artifacts.provenance(seed, COMMAND, *PACKAGES)
     model.save(
         report.artifact(LRC_WEIGHTS.name),
         heldout_median_error_m=lrc_res["heldout_median_error_m"],

@@ -23,7 +23,7 @@ loads beside the ``lr-src`` sweep's NFQ figures.
 from __future__ import annotations
 
 import json
-import sys
+import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -33,13 +33,15 @@ from typing import Any
 import numpy as np
 import stable_baselines3
 import torch
-from tqdm import tqdm
 
 from course_lib.core import paths, seeding, validate
+from course_lib.core.progress import bar
 from course_lib.lr import dqn_baseline, short_range, src_protocol, success
 from course_lib.lr.cell import JacoCell, JacoConfig
 from course_lib.reproduce import sweep
 from course_lib.reproduce.report import Report
+
+LOG = logging.getLogger(__name__)
 
 # lr-src's streams (the same σ and evaluation starts at the same seed) and DQN's own
 STREAMS = {**src_protocol.STREAMS, "dqn": max(src_protocol.STREAMS.values()) + 1}
@@ -78,10 +80,6 @@ class DQNProtocol:
             raise ValueError(f"multiples must be increasing, got {self.multiples}")
         validate.real(self.exploration, "exploration", low=0.0, high=1.0, open_low=True)
         validate.count(self.threads, "threads", low=1)
-
-
-def _tqdm(iterable=None, **kw):
-    return tqdm(iterable, file=sys.stderr, mininterval=2.0, **kw)
 
 
 def final_starts(cell: JacoCell, seed: int, p: src_protocol.SRCProtocol) -> list:
@@ -194,12 +192,12 @@ def run(seed: int, report: Report, protocol: DQNProtocol = DQNProtocol()) -> dic
             "evaluation_cpu_s": round(time.process_time() - c, 1),
         }
         _save(report, figures)
-        print(f"   {n} transitions: success {ev.rate:.4f}", file=sys.stderr)
+        LOG.info(f"   {n} transitions: success {ev.rate:.4f}")
 
-    with _tqdm(total=max(budgets.values()), desc="DQN transitions") as bar:
+    with bar(total=max(budgets.values()), desc="DQN transitions") as transitions:
         result = dqn_baseline.train_dqn(
             env, list(budgets.values()), seeding.Streams(seed, STREAMS).int_seed("dqn"), config,
-            bar.update, evaluate,
+            transitions.update, evaluate,
         )  # fmt: skip
     total = max(budgets.values())
     figures.update(

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from course_lib.core import paths, seeding
+from course_lib.core import artifacts, paths, seeding
 from course_lib.lr import handover, long_range
 from course_lib.lr.activation import ACTIVATION
 from course_lib.lr.evaluation import heldout_pairs
@@ -165,9 +165,7 @@ def run(seed: int, report, protocol: ProbeProtocol | None = None) -> dict:
         "short_range": short.kind,
         "short_range_sha256": short.files,
         "seconds": {"total": seconds, "fig6": t_fig6, "handover": t_hand},
-        "seed": seed,
-        "command": f"{COMMAND} --seed {seed}",
-        "versions": lr_combined.versions(),
+        **artifacts.provenance(seed, COMMAND, *lr_combined.PACKAGES),
     }
     report.artifact(RESULTS.name).write_text(json.dumps(results, indent=1) + "\n")
 

@@ -11,14 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import platform
 import time
 
-import mujoco
 import numpy as np
 import torch
 
-from course_lib.core import nfq, paths, q_mlp, saved_policies, seeding
+from course_lib.core import artifacts, nfq, paths, q_mlp, saved_policies, seeding
 from course_lib.lr import short_range, success
 from course_lib.lr.cell import JacoCell, JacoConfig
 from course_lib.lr.src_protocol import (
@@ -41,14 +39,9 @@ RESULTS_FILE = paths.DATA / "lr_src_results.json"
 
 
 def versions(seed: int) -> dict:
-    return {
-        "seed": seed,
-        "command": COMMAND,
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "mujoco": mujoco.__version__,
-        "numpy": np.__version__,
-    }
+    """The artifacts' provenance, flat (Chapters 05–06 read ``meta["torch"]``, and append
+    ``--seed`` to ``command`` themselves); the versions from :func:`core.artifacts.versions`."""
+    return {"seed": seed, "command": COMMAND, **artifacts.versions("torch", "mujoco", "numpy")}
 
 
 def _figures(report: Report, pred: dict, result, fmap: dict, traj, n_bowls: int) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import sys
+import logging
 
 from course_lib.core import seeding
 from course_lib.reproduce.report import Report
@@ -10,6 +10,8 @@ from course_lib.wh import rotation_continuity as rc
 from course_lib.wh import rotation_figures as figs
 from course_lib.wh import rotation_learning as rl
 from course_lib.wh.rotation_table import table_one
+
+LOG = logging.getLogger(__name__)
 
 RANGES_DEG = (30.0, 45.0, 60.0, 90.0, 120.0, 150.0, 180.0)
 # the section's random streams (course_lib.core.seeding)
@@ -20,7 +22,7 @@ def run(seed: int, report: Report) -> dict:
     probe_cfg, learn_cfg = rc.ProbeConfig(), rl.LearningConfig()
     streams = seeding.Streams(seed, STREAMS)
     probe_seed = streams.int_seed("probe")
-    print("   probe ...", file=sys.stderr)
+    LOG.info("   probe ...")
     probe = rc.probe(probe_cfg, probe_seed)
     report.text(
         f"Discontinuity probe: {probe_cfg.n_pairs} pairs of rotations {probe_cfg.separation_deg:g}°"

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
 import platform
 import re
@@ -30,8 +31,10 @@ from typing import Any
 import numpy as np
 
 from course_lib.core import parallel, paths
+from course_lib.core.progress import bar
 from course_lib.reproduce.headlines import headlines
 
+LOG = logging.getLogger(__name__)
 SUMMARY = paths.DATA / "sweep_summary.json"
 BOOTSTRAP_RESAMPLES = 9999
 
@@ -137,8 +140,6 @@ def run_sweep(
     progress: bool = True,
 ) -> list[SeedResult]:
     """One Ray task per seed (torch threads split between them); results in seed order."""
-    from tqdm import tqdm
-
     from course_lib import reproduce
 
     reproduce.resolve(target)
@@ -155,10 +156,7 @@ def run_sweep(
         pending = {task.remote(target, s, str(out), threads, options): s for s in seeds}
         results: dict[int, SeedResult] = {}
         t0 = time.perf_counter()
-        bar = tqdm(
-            total=len(pending), desc=f"{target} seeds", file=sys.stderr, disable=not progress
-        )
-        with bar:
+        with bar(total=len(pending), desc=f"{target} seeds", enabled=progress) as seeds_bar:
             while pending:
                 (ref,), _ = ray.wait(list(pending), num_returns=1)
                 seed = pending.pop(ref)
@@ -169,8 +167,8 @@ def run_sweep(
                                    error=f"{type(exc).__name__}: {exc}")  # fmt: skip
                 results[seed] = r
                 state = "ok" if r.ok else "FAILED: " + r.error.splitlines()[-1]
-                bar.write(f"   seed {seed}: {state} ({r.seconds:.0f} s)", file=sys.stderr)
-                bar.update()
+                seeds_bar.write(f"   seed {seed}: {state} ({r.seconds:.0f} s)", file=sys.stderr)
+                seeds_bar.update()
     finally:
         if started:
             ray.shutdown()
@@ -326,7 +324,7 @@ def sweep(
     agg = aggregate(target, results, time.perf_counter() - t0)
     path = write_report(agg, out)
     if progress:
-        print(f"   wrote {path}", file=sys.stderr)
+        LOG.info(f"   wrote {path}")
     return agg
 
 

@@ -8,14 +8,10 @@ versions).
 
 from __future__ import annotations
 
-import platform
-
-import cv2
 import matplotlib
-import mujoco
-import numpy as np
 import torch
 
+from course_lib.core import artifacts
 from course_lib.reproduce.report import Report
 from course_lib.wh import results
 from course_lib.wh.experiment import run_experiment
@@ -36,18 +32,9 @@ from course_lib.wh.tables import (
 COMMAND = "python -m course_lib reproduce wh"
 
 
-def metadata(seed: int) -> dict:
-    return {
-        "seed": seed,
-        "command": f"{COMMAND} --seed {seed}",
-        "versions": {
-            "python": platform.python_version(),
-            "numpy": np.__version__,
-            "torch": torch.__version__,
-            "mujoco": mujoco.__version__,
-            "opencv": cv2.__version__,
-        },
-    }
+def provenance(seed: int) -> dict:
+    """The artifacts' seed, command and versions (:func:`course_lib.core.artifacts.provenance`)."""
+    return artifacts.provenance(seed, COMMAND, "numpy", "torch", "mujoco", "cv2")
 
 
 def run(seed: int, report: Report, config: WHConfig | None = None) -> dict:
@@ -57,7 +44,7 @@ def run(seed: int, report: Report, config: WHConfig | None = None) -> dict:
     config = config or WHConfig()
     result, arrays = run_experiment(config, seed=seed, progress=True)
     figures = result.figures()
-    results.save(figures, arrays, metadata(seed), report.artifacts)
+    results.save(figures, arrays, provenance(seed), report.artifacts)
     fit, track = result.learning, result.tracking_error_mm
     report.text(
         f"""

@@ -8,15 +8,14 @@ boundary predicted by the linearisation, ρ* = 2/(f′·g′), against the one o
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm import tqdm
 
 from course_lib.core import servo
 from course_lib.core.bisection import bisect
+from course_lib.core.progress import bar
 from course_lib.wh import toy_worlds as m1
 
 
@@ -216,7 +215,7 @@ def rho_sweep(
 ) -> dict[str, np.ndarray]:
     """Steps to converge (NaN where a run did not converge) for each ρ, from ``start``."""
     steps, reasons = [], []
-    for rho in tqdm(rhos, desc="ρ sweep", disable=not progress, file=sys.stderr):
+    for rho in bar(rhos, "ρ sweep", enabled=progress):
         run = run_1d(learned.f, learned.world, start, float(rho), tol, max_steps, caps)
         steps.append(run.steps if run.converged else np.nan)
         reasons.append(run.reason)

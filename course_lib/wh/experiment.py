@@ -38,16 +38,16 @@ demonstrations).
 
 from __future__ import annotations
 
-import sys
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from course_lib.core import nets, seeding, servo
+from course_lib.core.progress import bar
 from course_lib.vision import blobs
 from course_lib.wh import cell as wh
 from course_lib.wh import ibvs
@@ -75,6 +75,8 @@ from course_lib.wh.protocol import (
 from course_lib.wh.results import Learning, WHResult
 from course_lib.wh.servo_runs import Run, Settled, servo_run, wh_step
 from course_lib.wh.summary import mean_features, miscalibration_key, pad, summarise
+
+LOG = logging.getLogger(__name__)
 
 # ---------------------------------------------------------------- the whole protocol
 
@@ -108,12 +110,12 @@ def run_experiment(
 ) -> tuple[WHResult, dict]:
     """The full protocol; returns the result and the arrays of the figures.
 
-    ``progress`` shows tqdm bars on stderr.
+    ``progress`` shows tqdm bars on stderr and logs the steps (:mod:`course_lib.core.progress`).
     """
 
     def say(msg: str) -> None:
         if progress:
-            print(f"   {msg}", file=sys.stderr)
+            LOG.info(f"   {msg}")
 
     t0 = time.perf_counter()
     streams = seeding.Streams(seed, STREAMS)
@@ -123,12 +125,12 @@ def run_experiment(
 
     say(f"collecting {config.samples} + {config.test_samples} samples")
     total = config.samples + config.test_samples
-    with tqdm(total=total, desc="samples", disable=not progress, file=sys.stderr) as bar:
+    with bar(total=total, desc="samples", enabled=progress) as samples:
         S_train, M_train, rejected = collect_usable(
-            cell, config, config.samples, streams.rng("samples"), bar.update
+            cell, config, config.samples, streams.rng("samples"), samples.update
         )
         S_test, M_test, rejected_test = collect_usable(
-            cell, config, config.test_samples, streams.rng("test samples"), bar.update
+            cell, config, config.test_samples, streams.rng("test samples"), samples.update
         )
     cell.place(cell.reference)
     spread = sensor_spread(cell, config.noise_readings)
@@ -169,8 +171,7 @@ def run_experiment(
     s_scale = norm.s_std
 
     def runs_of(name: str, make_run: Callable[[np.ndarray], Run]) -> list[Run]:
-        bar = tqdm(starts, desc=name, disable=not progress, file=sys.stderr, leave=False)
-        return [make_run(m) for m in bar]
+        return [make_run(m) for m in bar(starts, name, enabled=progress, leave=False)]
 
     ref = cell.reference
     mlp_runs = runs_of(

@@ -7,15 +7,14 @@ the largest stable ρ of each from the eigenvalues of J_f''·J_g, and the 2-D Pl
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from course_lib.core import servo
+from course_lib.core.progress import bar
 from course_lib.wh import toy_worlds as m1
 from course_lib.wh.convergence import bisect_rho
 
@@ -42,7 +41,7 @@ def shift_step_counts(
     starts = starts.reshape(len(starts), -1)
     out = {k: np.full((len(goals), len(starts)), np.nan) for k in ("eq5", "eq6")}
     err = {"eq5": 0.0, "eq6": 0.0}
-    for i, s_goal in enumerate(tqdm(goals, desc="goals", disable=not progress, file=sys.stderr)):
+    for i, s_goal in enumerate(bar(goals, "goals", enabled=progress)):
         shifted = {
             "eq5": servo.input_shift(mapping, s_goal, s_ref_learned),
             "eq6": servo.output_shift(mapping, s_goal),

@@ -18,6 +18,7 @@ import torch
 
 from course_lib.core import nets
 from course_lib.core import rotations as rot
+from course_lib.core.progress import bar
 from course_lib.wh.rotation_continuity import PARAMETERISATIONS, get, random_rotvecs_in_ball
 
 # Four labelled, non-coplanar points (object frame, metres): the images of three already fix R
@@ -137,9 +138,7 @@ def run_learning(
     runs: list[Run] = []
     jobs = [(r, n) for r in config.ranges_deg for n in config.names]
     if progress:
-        from tqdm import tqdm
-
-        jobs = tqdm(jobs, desc="learning", unit="net")
+        jobs = bar(jobs, "learning", unit="net")
     data: dict[float, tuple] = {}
     for range_deg, name in jobs:
         if range_deg not in data:
