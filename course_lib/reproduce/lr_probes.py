@@ -66,6 +66,11 @@ def _r(x: float | None, nd: int = 4) -> float | None:
     return None if x is None else round(float(x), nd)
 
 
+def _range_row(v: dict) -> list:
+    """A Fig. 6 range's table cells: positions, min, median, max, fraction below 0.9."""
+    return [v["positions"], *(_r(v[k], 3) for k in ("min", "median", "max", "fraction_below_0_9"))]
+
+
 # ---------------------------------------------------------------- figures
 
 
@@ -181,28 +186,14 @@ def run(seed: int, report, protocol: ProbeProtocol | None = None) -> dict:
     )
     report.table(
         ["perturbation", "positions", "min", "median", "max", "fraction < 0.9"],
-        [
-            [
-                f"bias {k} cm",
-                v["positions"],
-                _r(v["min"], 3),
-                _r(v["median"], 3),
-                _r(v["max"], 3),
-                _r(v["fraction_below_0_9"], 3),
-            ]
-            for k, v in fig6["bias_cm"].items()
-        ]
+        [[f"bias {k} cm", *_range_row(v)] for k, v in fig6["bias_cm"].items()]
         + [
             [
                 f"{k} pairs (LRC max held-out error {100 * v['heldout_max_error_m']:.1f} cm)",
-                v["positions"],
-                _r(v["min"], 3),
-                _r(v["median"], 3),
-                _r(v["max"], 3),
-                _r(v["fraction_below_0_9"], 3),
+                *_range_row(v),
             ]
             for k, v in fig6["train_pairs"].items()
-        ],  # fmt: skip
+        ],
         caption="LR Fig. 6 (max_i |ι_i^H| after the LRC move; LR: peak 0.8006, all < 0.9)",
     )
     rows: list[list[Any]] = []

@@ -131,20 +131,10 @@ def _init_ray(address: str | None) -> bool:
     return True
 
 
-def run_sweep(
-    target: str,
-    seeds: Sequence[int],
-    out: str | Path,
-    address: str | None = None,
-    options: Mapping[str, Mapping[str, Any]] | None = None,
-    progress: bool = True,
+def _run_seeds(
+    target: str, seeds: Sequence[int], out: Path, address: str | None, options, progress: bool
 ) -> list[SeedResult]:
     """One Ray task per seed (torch threads split between them); results in seed order."""
-    from course_lib import reproduce
-
-    reproduce.resolve(target)
-    if not seeds:
-        raise ValueError("seeds: at least one seed is needed")
     started = _init_ray(address)
     import ray
 
@@ -152,7 +142,6 @@ def run_sweep(
         cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
         threads = max(1, cpus // len(seeds)) if not address else 1
         task = ray.remote(num_cpus=threads, max_retries=0)(run_seed)
-        out = Path(out).resolve()
         pending = {task.remote(target, s, str(out), threads, options): s for s in seeds}
         results: dict[int, SeedResult] = {}
         t0 = time.perf_counter()
@@ -318,9 +307,16 @@ def sweep(
     options: Mapping[str, Mapping[str, Any]] | None = None,
     progress: bool = True,
 ) -> dict:
-    """Run, aggregate and report a sweep; returns the aggregate."""
+    """Run a sweep (one Ray task per seed, in ``out/seed-K``), aggregate and report it; returns
+    the aggregate. ``address``: a Ray cluster (default: a local Ray on 127.0.0.1);
+    ``options[section]``: keyword arguments of that section's ``run``."""
+    from course_lib import reproduce
+
+    reproduce.resolve(target)
+    if not seeds:
+        raise ValueError("seeds: at least one seed is needed")
     t0 = time.perf_counter()
-    results = run_sweep(target, seeds, out, address, options, progress)
+    results = _run_seeds(target, seeds, Path(out).resolve(), address, options, progress)
     agg = aggregate(target, results, time.perf_counter() - t0)
     path = write_report(agg, out)
     if progress:

@@ -206,18 +206,32 @@ def hand_over(cell, lrc_target, src_action, should_grasp, max_frames=200, lost_f
     else LRC towards the target of this frame's table point, else hold still; ``lost_frames``
     consecutive frames without the bowl end the attempt. Returns (outcome, modes).
     """
-    modes, blind, obs = [], 0, cell.observe()
+    return _loop(cell, lrc_target, src_action, should_grasp, max_frames, lost_frames, _lr_rule)
+
+
+def _lr_rule(obs, arrived: bool) -> tuple[str, np.ndarray | None]:
+    """LR's hand-over: this frame's controller from this frame's points."""
+    return combined.choose_mode(obs.hand, obs.table), obs.table
+
+
+def _loop(cell, lrc_target, src_action, should_grasp, max_frames, lost_frames, rule):
+    """The loop of :func:`hand_over` with each frame's controller and the table point the LRC
+    drives to given by ``rule(obs, arrived)`` (``arrived``: the last LRC move reached its
+    target); the wrong answers below change only the rule."""
+    modes, blind, obs, arrived = [], 0, cell.observe(), True
     for _ in range(max_frames):
-        mode = combined.choose_mode(obs.hand, obs.table)
+        mode, table = rule(obs, arrived)
         modes.append(mode)
         if mode == "src":
             blind = 0
-            if should_grasp(obs):
+            if obs.hand is not None and should_grasp(obs):
                 return ("grasped" if cell.grasp_test() else "grasp_failed"), modes
-            obs = cell.step(src_action(obs))
+            obs = cell.step(src_action(obs) if obs.hand is not None else np.zeros(3, dtype=int))
         elif mode == "lrc":
             blind = 0
-            obs = cell.move_to(lrc_target(obs.table))
+            target = lrc_target(table)
+            obs = cell.move_to(target)
+            arrived = bool(np.linalg.norm(obs.tool - target) < 1e-9)
         else:
             obs = cell.step(np.zeros(3, dtype=int))
             blind += 1
@@ -258,68 +272,43 @@ def run_scenario(hand_over_fn, name: str):
 
 def _latched(cell, lrc_target, src_action, should_grasp, max_frames=200, lost_frames=10):
     """Once the SRC is in charge it stays in charge (not reactive)."""
-    modes, blind, obs, latched = [], 0, cell.observe(), False
-    for _ in range(max_frames):
+    latched = False
+
+    def rule(obs, arrived: bool) -> tuple[str, np.ndarray | None]:
+        nonlocal latched
         mode = "src" if latched else combined.choose_mode(obs.hand, obs.table)
         latched = latched or mode == "src"
-        modes.append(mode)
-        if mode == "src":
-            if obs.hand is not None and should_grasp(obs):
-                return ("grasped" if cell.grasp_test() else "grasp_failed"), modes
-            obs = cell.step(src_action(obs) if obs.hand is not None else np.zeros(3, dtype=int))
-        elif mode == "lrc":
-            obs = cell.move_to(lrc_target(obs.table))
-        else:
-            obs = cell.step(np.zeros(3, dtype=int))
-            blind += 1
-            if blind >= lost_frames:
-                return "object_lost", modes
-    return "timeout", modes
+        return mode, obs.table
+
+    return _loop(cell, lrc_target, src_action, should_grasp, max_frames, lost_frames, rule)
 
 
 def _stale_table(cell, lrc_target, src_action, should_grasp, max_frames=200, lost_frames=10):
-    """Drives on the last table point when the table camera misses the bowl (drives blind)."""
-    modes, last, obs = [], None, cell.observe()
-    for _ in range(max_frames):
+    """Drives on the last table point when the table camera misses the bowl (drives blind), and
+    gives up after the first frame without either point."""
+    last = None
+
+    def rule(obs, arrived: bool) -> tuple[str, np.ndarray | None]:
+        nonlocal last
         last = obs.table if obs.table is not None else last
-        mode = combined.choose_mode(obs.hand, last)
-        modes.append(mode)
-        if mode == "src":
-            if should_grasp(obs):
-                return ("grasped" if cell.grasp_test() else "grasp_failed"), modes
-            obs = cell.step(src_action(obs))
-        elif mode == "lrc":
-            obs = cell.move_to(lrc_target(last))
-        else:
-            return "object_lost", modes
-    return "timeout", modes
+        return combined.choose_mode(obs.hand, last), last
+
+    return _loop(cell, lrc_target, src_action, should_grasp, max_frames, 1, rule)
 
 
 def _settle_first(cell, lrc_target, src_action, should_grasp, max_frames=200, lost_frames=10):
     """Hands over only once the LRC's move has arrived (our refinement, not LR's rule)."""
-    modes, blind, obs, last, arrived = [], 0, cell.observe(), None, True
-    for _ in range(max_frames):
+    last = None
+
+    def rule(obs, arrived: bool) -> tuple[str, np.ndarray | None]:
+        nonlocal last
         mode = combined.choose_mode(obs.hand, obs.table)
         if mode == "src" and last == "lrc" and not arrived:
             mode = "lrc" if obs.table is not None else "hold"
-        modes.append(mode)
-        if mode == "src":
-            blind = 0
-            if should_grasp(obs):
-                return ("grasped" if cell.grasp_test() else "grasp_failed"), modes
-            obs = cell.step(src_action(obs))
-        elif mode == "lrc":
-            blind = 0
-            target = lrc_target(obs.table)
-            obs = cell.move_to(target)
-            arrived = bool(np.linalg.norm(obs.tool - target) < 1e-9)
-        else:
-            obs = cell.step(np.zeros(3, dtype=int))
-            blind += 1
-            if blind >= lost_frames:
-                return "object_lost", modes
         last = mode
-    return "timeout", modes
+        return mode, obs.table
+
+    return _loop(cell, lrc_target, src_action, should_grasp, max_frames, lost_frames, rule)
 
 
 def _never_gives_up(cell, lrc_target, src_action, should_grasp, max_frames=200, lost_frames=10):
