@@ -52,17 +52,23 @@ def plot_parameter_paths(half_width_deg: float = 5.0, n: int = 201, names=None):
     return fig
 
 
+def _ratio_cells(ax, ratios: np.ndarray, threshold: float):
+    """Difference quotients as log-coloured cells, each with its value, ✘ above ``threshold``."""
+    im = ax.imshow(np.log10(ratios), cmap="magma_r", vmin=-0.5, vmax=3, aspect="auto")
+    for i in range(ratios.shape[0]):
+        for j in range(ratios.shape[1]):
+            mark = " ✘" if ratios[i, j] > threshold else ""
+            ax.text(j, i, f"{ratios[i, j]:.3g}{mark}", ha="center", va="center", fontsize=9,
+                    color="white" if ratios[i, j] > 100 else "black")  # fmt: skip
+    return im
+
+
 def plot_probe(probe: Mapping[str, Mapping[str, float]], threshold: float):
     """Largest difference quotient per parameterisation and neighbourhood (log colour)."""
     names = list(probe)
     ratios = np.array([[probe[n][nb] for nb in NEIGHBOURHOODS] for n in names])
     fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(names) + 1.5))
-    im = ax.imshow(np.log10(ratios), cmap="magma_r", vmin=-0.5, vmax=3, aspect="auto")
-    for i in range(len(names)):
-        for j in range(len(NEIGHBOURHOODS)):
-            mark = " ✘" if ratios[i, j] > threshold else ""
-            ax.text(j, i, f"{ratios[i, j]:.3g}{mark}", ha="center", va="center", fontsize=9,
-                    color="white" if ratios[i, j] > 100 else "black")  # fmt: skip
+    im = _ratio_cells(ax, ratios, threshold)
     ax.set_xticks(range(len(NEIGHBOURHOODS)), [f"near {nb}" for nb in NEIGHBOURHOODS])
     ax.set_yticks(range(len(names)), [PARAMETERISATIONS[n].label for n in names])
     fig.colorbar(im, ax=ax, label="log₁₀ max ‖Δp‖ / angle (1/rad)")
@@ -121,12 +127,7 @@ def plot_range_ratios(
         raise ValueError("measured must hold at least one range")
     ratios = np.array([[measured[r][n] for r in ranges] for n in names])
     fig, ax = plt.subplots(figsize=(1.2 * len(ranges) + 3.5, 0.45 * len(names) + 1.5))
-    im = ax.imshow(np.log10(ratios), cmap="magma_r", vmin=-0.5, vmax=3, aspect="auto")
-    for i in range(len(names)):
-        for j in range(len(ranges)):
-            mark = " ✘" if ratios[i, j] > threshold else ""
-            ax.text(j, i, f"{ratios[i, j]:.3g}{mark}", ha="center", va="center", fontsize=9,
-                    color="white" if ratios[i, j] > 100 else "black")  # fmt: skip
+    im = _ratio_cells(ax, ratios, threshold)
     ax.set_xticks(range(len(ranges)), [f"≤ {r:g}°" for r in ranges])
     ax.set_xlabel("rotations by at most")
     ax.set_yticks(range(len(names)), [PARAMETERISATIONS[n].label for n in names])
