@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 BENCHES: list[str] = [
-    "course_lib.wh.experiment:bench",
+    "course_lib.wh.cell_bench:bench",
     "course_lib.lr.cell_bench:bench",
     "course_lib.core.nfq:bench",
     "course_lib.course.bench:nfq_fit_peak",
