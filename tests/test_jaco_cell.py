@@ -288,7 +288,7 @@ def test_hand_camera_skipping_the_arm_links_changes_no_pixel(cell):
     """The hand camera leaves out the links behind it for speed; drawing them changes nothing."""
     import mujoco
 
-    renderer, everything = cell._hand_cam.renderer, mujoco.MjvOption()
+    renderer, everything = cell._cameras.hand.renderer, mujoco.MjvOption()
     rng = np.random.default_rng(3)
     for _ in range(6):
         cell.reset(tool_xyz=rng.uniform(cell.config.area_low, cell.config.area_high))

@@ -34,8 +34,8 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
+from course_lib.lr.cameras import CellCameras
 from course_lib.lr.config import (
-    ARM_LINK_GROUP,
     N_ARM,
     GraspOutcome,
     JacoConfig,
@@ -44,7 +44,6 @@ from course_lib.lr.config import (
 )
 from course_lib.lr.kinematics import SEED_POSE, ToolKinematics
 from course_lib.lr.scene import build_model
-from course_lib.sim.render import Camera
 from course_lib.vision import colour
 
 __all__ = ["GraspOutcome", "JacoCell", "JacoConfig", "Observation", "Snapshot", "action_towards"]
@@ -75,13 +74,7 @@ class JacoCell:
         fingers = [m.joint(f"arm/hand/finger_{i}").id for i in (1, 2, 3)]
         self._finger_q = m.jnt_qposadr[fingers]
         self._origin = np.array([*config.area_centre, 0.0])
-        self._hand_cam = self._sensor_camera("hand", config.hand_camera)
-        self._hand_view = mujoco.MjvOption()  # the hand camera skips the links behind it
-        self._hand_view.geomgroup[ARM_LINK_GROUP] = 0
-        self._table_camera = (
-            self._sensor_camera("table", config.table_camera) if render_table else None
-        )
-        self._overview: dict[tuple, Camera] = {}
+        self._cameras = CellCameras(m, config, render_table)
         kin.fix_orientation(
             self._origin + [0, 0, config.start_height],
             self.data.qpos,
@@ -332,34 +325,13 @@ class JacoCell:
 
     # ------------------------------------------------------------------ sensing
 
-    def _sensor_camera(self, name: str, size: tuple[int, int]) -> Camera:
-        """A sensor camera drawing round shapes with fewer facets (3× faster under llvmpipe)."""
-        quality = self.model.vis.quality
-        saved = quality.numslices, quality.numstacks, quality.numquads
-        quality.numslices, quality.numstacks, quality.numquads = 12, 4, 1
-        try:
-            return Camera(self.model, name, *size)
-        finally:
-            quality.numslices, quality.numstacks, quality.numquads = saved
-
     def render(self, camera: str) -> np.ndarray:
         """RGB image of the 'hand' or 'table' sensor camera."""
-        if camera == "hand":
-            renderer = self._hand_cam.renderer
-            renderer.update_scene(self.data, camera="hand", scene_option=self._hand_view)
-            return renderer.render()
-        if camera == "table":
-            if self._table_camera is None:
-                self._table_camera = self._sensor_camera("table", self.config.table_camera)
-            return self._table_camera.render(self.data)
-        raise ValueError(f"camera must be 'hand' or 'table', got {camera!r}")
+        return self._cameras.render(camera, self.data)
 
     def render_overview(self, camera: str = "overview", width: int = 480, height: int = 360):
         """A picture with shadows for looking at the cell (not a sensor)."""
-        key = (camera, width, height)
-        if key not in self._overview:
-            self._overview[key] = Camera(self.model, camera, width, height, sensor=False)
-        return self._overview[key].render(self.data)
+        return self._cameras.overview(self.data, camera, width, height)
 
     def observe(self) -> Observation:
         """Render the cameras, segment the bowl, read the arm (LR §VI-A, §VII)."""
@@ -426,11 +398,7 @@ class JacoCell:
 
     def close(self) -> None:
         """Free the renderers' OpenGL contexts."""
-        cams = [self._hand_cam, self._table_camera, *self._overview.values()]
-        for cam in cams:
-            if cam is not None:
-                cam.close()
-        self._overview.clear()
+        self._cameras.close()
 
     def __enter__(self) -> JacoCell:
         return self
