@@ -4,18 +4,18 @@ Every grid point is a real grasp test in physics from a fresh reset (tool 10 cm 
 descend, close, lift, hold). The map is saved as ``jaco_success_map.npz`` in the artifacts
 folder (``course_lib/data/``, which Chapter 00 loads, with ``--update-artifacts``) and as a
 figure; the report gives the admissible area, the zones (connected regions of success) and how
-stable the outcomes are under small perturbations of the start pose.
+stable the outcomes are under small perturbations of the start pose
+(:mod:`course_lib.lr.grasp_map`).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from course_lib.core import paths
 from course_lib.core.progress import bar
 from course_lib.lr.cell import JacoCell
-from course_lib.lr.grasp_map import GraspMap, grasp_map, grasp_tests
+from course_lib.lr.grasp_map import grasp_map, plot_map, stability, zones
 from course_lib.reproduce.report import Report
 
 MAP_FILE = paths.DATA / "jaco_success_map.npz"
@@ -25,85 +25,8 @@ PERTURB = 0.002  # m: size of the small perturbations of the start pose
 N_PERTURB = 300  # grid points retested with a perturbation
 
 
-def zones(gm: GraspMap, min_points: int = 3) -> list[dict]:
-    """Connected regions of success (8-neighbourhood) with their centre, area and bearing."""
-    labels, n = ndimage.label(gm.success, structure=np.ones((3, 3)))
-    out = []
-    for k in range(1, n + 1):
-        ii, jj = np.nonzero(labels == k)
-        if len(ii) < min_points:
-            continue
-        cx, cy = gm.x[jj].mean(), gm.y[ii].mean()
-        out.append(
-            {
-                "centre_cm": [round(100 * float(cx), 1), round(100 * float(cy), 1)],
-                "area_cm2": round(1e4 * len(ii) * gm.cell_area, 1),
-                "distance_cm": round(100 * float(np.hypot(cx, cy)), 1),
-                "bearing_deg": round(float(np.degrees(np.arctan2(cy, cx))), 1),  # from +x
-            }
-        )
-    return sorted(out, key=lambda z: z["centre_cm"][0])
-
-
-def border_mask(success: np.ndarray) -> np.ndarray:
-    """Grid points with a differing outcome among their 8 neighbours."""
-    grown = ndimage.maximum_filter(success.astype(int), size=3)
-    shrunk = ndimage.minimum_filter(success.astype(int), size=3)
-    return grown != shrunk
-
-
-def stability(
-    cell: JacoCell, gm: GraspMap, rng: np.random.Generator, n: int, workers: int | None = None
-) -> dict:
-    """Retest ``n`` random grid points from a start moved PERTURB m in a random direction
-    (the draws first, in the serial order; the tests on ``workers`` processes)."""
-    border = border_mask(gm.success)
-    picks = rng.choice(gm.success.size, size=min(n, gm.success.size), replace=False)
-    cells, tools = [], []
-    for flat in picks:
-        i, j = np.unravel_index(flat, gm.success.shape)
-        angle = rng.uniform(0, 2 * np.pi)
-        dx, dy = PERTURB * np.cos(angle), PERTURB * np.sin(angle)
-        tool = (gm.bowl_xy[0] + gm.x[j] + dx, gm.bowl_xy[1] + gm.y[i] + dy, gm.height)
-        tools.append(np.clip(tool, cell.config.area_low, cell.config.area_high))
-        cells.append((i, j))
-    results = grasp_tests(cell, tools, [gm.bowl_xy] * len(tools), workers, _progress("perturbed"))
-    same: dict[str, list[bool]] = {"interior": [], "border": []}
-    for (i, j), (_, outcome) in zip(cells, results, strict=True):
-        agrees = outcome.success == gm.success[i, j]
-        same["border" if border[i, j] else "interior"].append(agrees)
-    return {k: (float(np.mean(v)) if v else float("nan"), len(v)) for k, v in same.items()}
-
-
 def _progress(desc: str):
     return lambda results, **kw: bar(results, desc, **kw)
-
-
-def plot_map(gm: GraspMap, wall_radius=(0.061, 0.065)):
-    import matplotlib.pyplot as plt
-
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
-    sx, sy = np.diff(gm.x).mean() / 2, np.diff(gm.y).mean() / 2  # grid points at cell centres
-    extent = 100 * np.array([gm.x[0] - sx, gm.x[-1] + sx, gm.y[0] - sy, gm.y[-1] + sy])
-    ax.imshow(gm.success, origin="lower", extent=extent, cmap="Greens", vmin=0, vmax=1.3)
-    t = np.linspace(0, 2 * np.pi, 200)
-    for r in wall_radius:
-        ax.plot(100 * r * np.cos(t), 100 * r * np.sin(t), color="tab:red", lw=1)
-    ax.annotate("", (4, -8.5), (-4, -8.5), arrowprops={"arrowstyle": "<->"})
-    ax.text(0, -8, "finger-closing axis", ha="center", fontsize=8)
-    ax.set(xlabel="tool x − bowl x (cm)", ylabel="tool y − bowl y (cm)", aspect="equal")
-    ax.set_title("grasp success over tool positions (green), bowl wall (red)", fontsize=9)
-    seen = np.isfinite(gm.hand[..., 0])
-    pts, ok = gm.hand[seen], gm.success[seen]
-    bx.scatter(pts[~ok, 0], pts[~ok, 1], s=4, c="0.75", label="fail")
-    bx.scatter(pts[ok, 0], pts[ok, 1], s=6, c="tab:green", label="success")
-    bx.set(xlim=(-1, 1), ylim=(1, -1), xlabel=r"$\iota_x^H$", ylabel=r"$\iota_y^H$", aspect="equal")
-    bx.set_title(
-        "the same tests at the hand-camera point of their start (cf. LR Fig. 3)", fontsize=9
-    )
-    bx.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    return fig
 
 
 def run(seed: int, report: Report) -> dict:
@@ -122,7 +45,7 @@ def run(seed: int, report: Report) -> dict:
                 cell.reset(tool_xyz=(*xy, cfg.start_height))
                 lifts.append(cell.grasp_test().lift)
             repeat.append(lifts[0] == lifts[1])
-        stab = stability(cell, gm, rng, N_PERTURB)
+        stab = stability(cell, gm, rng, N_PERTURB, PERTURB, progress=_progress("perturbed"))
         other = {}
         for bx, dx in [(-0.15, 0.065), (0.15, -0.065)]:  # the zone that stays inside the area
             cell.reset(tool_xyz=(bx + dx, 0.0, cfg.start_height), bowl_xy=(bx, 0.0))
