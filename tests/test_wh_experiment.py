@@ -284,6 +284,22 @@ def test_committed_results_have_every_issue_key():
     assert {"seed", "command", "versions"} <= set(meta)
 
 
+def test_the_typed_result_writes_the_committed_json():
+    """WHResult.figures() rebuilt from the committed run's conditions and fit gives its
+    figures exactly, key for key and in order: each headline name is its condition's field."""
+    figures, _ = results.load_results()
+    fit = {f: figures[f] for f in results.Learning.__dataclass_fields__}
+    result = results.WHResult(
+        learning=results.Learning(**fit),
+        **{f: figures[f] for f in results.WHResult.__dataclass_fields__ if f not in ("learning",)},
+    )
+    assert json.dumps(result.figures()) == json.dumps(figures)
+    assert (
+        result.headline("image_error_px_mean")
+        == (figures["conditions"]["mlp_output_shift"]["image_error_px_step"])
+    )
+
+
 def test_table_ii_at_every_seed_reads_the_sweep_summary():
     """One row per method in Table II's order, a cell per seed ("–" where a seed gave nothing),
     the range error's spread last; methods the summary lacks are left out."""
