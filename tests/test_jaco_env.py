@@ -187,13 +187,3 @@ def test_bad_arguments_raise():
         JacoGraspEnv(max_steps=0)
     with pytest.raises(ValueError, match="threshold"):
         PredictorCost(threshold=1.5)
-
-
-def test_predictor_cost_goals_of_stored_states_match_its_step_verdict():
-    cost = PredictorCost(success=lambda p: float(p[0] > 0.2), heights=(0.08, 0.12))
-    states = np.array(
-        [[0.5, 0.0, 1.0, 0.10, 0.0, 0.0], [0.1, 0.0, 1.0, 0.10, 0.0, 0.0],
-         [0.5, 0.0, 1.0, 0.13, 0.0, 0.0], [0.5, -0.3, 1.2, 0.08, 0.01, 0.0]]
-    )  # fmt: skip
-    want = [cost(Observation(s[:2], None, s[2], np.array([0, 0, s[3]]), s[4:]))[1] for s in states]
-    assert cost.goals(states).tolist() == want == [True, False, False, True]

@@ -187,40 +187,6 @@ def test_goal_states_for_the_hint_are_the_last_goals_reached():
     np.testing.assert_array_equal(got, t.next_states[t.outcomes == nfq.GOAL][-1:])
 
 
-def test_relabel_applies_a_revised_goal_to_every_stored_transition():
-    s = np.array([[0.1, 0.0, 0.05], [0.3, 0.0, 0.1], [-0.5, 0.5, 0.15], [0.9, 0.0, 0.1]])
-    s2 = np.array([[0.2, 0.0, 0.05], [0.4, 0.0, 0.1], [np.nan] * 3, [0.8, 0.0, 0.1]])
-    outcomes = [nfq.CONTINUE, nfq.GOAL, nfq.FAILURE, nfq.GOAL]
-    batch = nfq.Transitions(s, [4, 20, 7, 1], [0.01, 0.0, 0.01, 0.0], s2, outcomes)
-    seen = []
-
-    def goal(states):  # the revised goal set: x' ≤ 0.5, called on live successors only
-        seen.append(states.copy())
-        return states[:, 0] <= 0.5
-
-    out = nfq.relabel(batch, goal, 0.01)
-    assert out.outcomes.tolist() == [nfq.GOAL, nfq.GOAL, nfq.FAILURE, nfq.CONTINUE]
-    assert out.costs.tolist() == [0.0, 0.0, 0.01, 0.01]
-    np.testing.assert_array_equal(seen[0], s2[[0, 1, 3]])
-    for name in ("states", "actions", "next_states"):
-        np.testing.assert_array_equal(getattr(out, name), getattr(batch, name))
-
-
-def test_refit_runs_more_offline_updates_and_keeps_the_last_policies():
-    config = nfq.NFQConfig(hidden=(3,), keep_policies=2, rprop=RpropConfig(epochs=2))
-    learner = nfq.NFQ(q_mlp.one_hot_actions(2), np.zeros(1), np.ones(1), config)
-    outcomes = [nfq.CONTINUE, nfq.GOAL]
-    t = nfq.Transitions([[0.2], [0.6]], [0, 1], [0.01, 0.0], [[0.3], [0.7]], outcomes)
-    result = nfq.TrainingResult(learner, t, [], [{"episode": 0}])
-    out = nfq.refit(result, t, 3)
-    assert learner.updates == 3 and len(out.policies) == 2 and out.episodes == result.episodes
-    assert out.transitions is t
-    for k, v in learner.q.weights().items():
-        np.testing.assert_array_equal(out.policies[-1][k], v)
-    with pytest.raises(ValueError, match="updates"):
-        nfq.refit(result, t, 0)
-
-
 # ---------------------------------------------------------------- bad input
 
 

@@ -133,7 +133,7 @@ def test_lr_runs_each_seed_end_to_end_on_a_reduced_protocol(tmp_path):
         ),
         selection_starts=1, displaced=(0.05,), displaced_starts=1, final_bowls=(0.0,),
         final_starts=1, map_dx=(-0.03, 0.03), map_dy=(-0.03, 0.03), map_bowls=(0.0,),
-        selected_from=2, policy_checks=2, refit_updates=1,
+        selected_from=2,
         threads=1,
     )  # fmt: skip
     options = {
@@ -147,8 +147,6 @@ def test_lr_runs_each_seed_end_to_end_on_a_reduced_protocol(tmp_path):
     assert r.ok, r.error
     artifacts = tmp_path / "seed-5" / "artifacts"
     assert str(artifacts) in r.figures["lr-combined"]["src_kind"]
-    src = r.figures["lr-src"]
-    assert src["nfq_refit_updates"] == 1 and 0 <= src["predictor_policy_checks"] <= 2
     saved = json.loads((artifacts / "lr_combined_results.json").read_text())
     assert saved["seed"] == 5 and saved["short_range_sha256"]
     agg = sweep.aggregate("lr", [r])

@@ -303,45 +303,11 @@ def train(
                 "transitions": len(data),
             }
         )
-    _offline(learner, data, cfg.offline_updates, kept, wrap)
-    return TrainingResult(learner, data, list(kept), log)
-
-
-def _offline(learner: NFQ, data: Transitions, updates: int, kept: deque, wrap: Callable) -> None:
-    goals = _goal_states(data, learner.config.hint_to_goal)
-    for _ in wrap(range(updates), desc="NFQ offline updates"):
+    goals = _goal_states(data, cfg.hint_to_goal)
+    for _ in wrap(range(cfg.offline_updates), desc="NFQ offline updates"):
         learner.update(data, goals)
         kept.append(learner.q.weights())
-
-
-def relabel(
-    data: Transitions, goal: Callable[[np.ndarray], np.ndarray], step_cost: float
-) -> Transitions:
-    """The stored transitions under a revised goal set: s' with ``goal(s')`` true becomes a GOAL
-    at cost 0, any other live s' a CONTINUE at ``step_cost``; failures stay as they are.
-
-    NFQ learns from stored experience, so a refined cost reaches every past transition without
-    new interaction (Riedmiller 2005 §2: the pattern set is rebuilt from the stored tuples).
-    """
-    live = data.outcomes != FAILURE
-    hit = np.zeros(len(data), bool)
-    if live.any():
-        hit[live] = np.asarray(goal(data.next_states[live]), bool).reshape(-1)
-    outcomes = np.where(live, np.where(hit, GOAL, CONTINUE), FAILURE)
-    costs = np.where(live, np.where(hit, 0.0, step_cost), data.costs)
-    return Transitions(data.states, data.actions, costs, data.next_states, outcomes)
-
-
-def refit(
-    result: TrainingResult, data: Transitions, updates: int, progress: Callable | None = None
-) -> TrainingResult:
-    """``updates`` more offline NFQ iterations of ``result``'s learner on ``data`` (e.g. the
-    same experience :func:`relabel`-ed), keeping the last ``keep_policies`` Q-functions."""
-    if updates < 1:
-        raise ValueError(f"updates must be ≥ 1, got {updates}")
-    kept: deque[dict[str, np.ndarray]] = deque(maxlen=result.learner.config.keep_policies)
-    _offline(result.learner, data, updates, kept, progress or (lambda r, **_: r))
-    return TrainingResult(result.learner, data, list(kept), result.episodes)
+    return TrainingResult(learner, data, list(kept), log)
 
 
 def _goal_states(data: Transitions, n: int) -> np.ndarray | None:

@@ -107,16 +107,6 @@ class PredictorCost:
         goal = is_goal(sigma, obs.tool, self.threshold, self.heights)
         return (0.0 if goal else self.step_cost), goal
 
-    def goals(self, states: np.ndarray) -> np.ndarray:
-        """The same goal test for stored SRC states, rows (ι_x, ι_y, θ0, τ_z, v_x, v_y): one
-        bool per row (for :func:`course_lib.core.nfq.relabel`)."""
-        s = np.atleast_2d(np.asarray(states, dtype=float))
-        return np.array(
-            [is_goal(float(self.success(row[:2])), (0.0, 0.0, row[3]), self.threshold,
-                     self.heights) for row in s],
-            dtype=bool,
-        )  # fmt: skip
-
 
 class JacoGraspEnv(gym.Env):
     """The SRC task: bring the hand where closing the fingers would lift the bowl (LR §VI)."""

@@ -42,8 +42,7 @@ from course_lib.core import nfq, parallel, q_mlp, seeding
 from course_lib.core.progress import bar as progress
 from course_lib.lr import short_range, success
 from course_lib.lr.activation import in_activation_area
-from course_lib.lr.cell import JacoCell, JacoConfig
-from course_lib.lr.env import PredictorCost
+from course_lib.lr.cell import JacoCell
 
 # The experiment's random streams (course_lib.core.seeding); each draw has its own.
 STREAMS = {
@@ -54,7 +53,6 @@ STREAMS = {
     "q weights": 6,  # initial weights of the Q-MLP
     "episodes": 7,  # the NFQ episodes' start poses and exploration
     "checked tests": 8,  # grasp tests where the first fit of σ claims success
-    "policy checks": 9,  # starts of the SRC's own grasp tests before σ's last refit
 }
 
 
@@ -76,11 +74,6 @@ class SRCProtocol:
     # positions 15 cm apart: the Q-MLP does not carry the policy over to the positions between
     # them at every seed
     train_bowl_uniform: bool = True
-    # ours: after NFQ, the SRC runs from this many training starts and each run's grasp test
-    # joins σ's tests; σ is refitted and NFQ relabels its stored experience with the new cost
-    # and runs ``refit_updates`` more offline updates (0: no such round)
-    policy_checks: int = 150
-    refit_updates: int = 300
     selection_starts: int = 10  # LR §VI-C: starts per kept policy, bowl central
     displaced: tuple[float, ...] = (-0.15, -0.10, -0.05, 0.05, 0.10, 0.15)  # m, LR §VI-D
     displaced_starts: int = 10  # LR §VI-D: starts per displaced bowl position
@@ -105,11 +98,6 @@ class SRCProtocol:
             raise ValueError(
                 f"selected_from must lie in 1 … nfq.keep_policies, got {self.selected_from}"
             )
-        for name in ("policy_checks", "refit_updates"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be ≥ 0, got {getattr(self, name)}")
-        if (self.policy_checks > 0) != (self.refit_updates > 0):
-            raise ValueError("policy_checks and refit_updates must be both 0 or both ≥ 1")
         success.check_heights(self.heights)
         if not (self.final_bowls and self.map_bowls and self.map_dx and self.map_dy):
             raise ValueError("final_bowls, map_bowls, map_dx and map_dy must not be empty")
@@ -147,59 +135,6 @@ def train_predictor(cell: JacoCell, seed: int, protocol: SRCProtocol) -> dict:
         "precision": precision,
         "recall": recall,
     }
-
-
-def policy_checks(cell, controller, seed: int, p: SRCProtocol) -> success.GraspTests:
-    """The SRC's own grasp tests: ``p.policy_checks`` runs from NFQ's training starts (tool
-    uniform at 10 cm with the bowl in the activation area, the bowl as in training), each
-    ending in a real grasp test where σ ≥ θ; runs that end otherwise give no test. ``sim_time``
-    counts the runs' control periods."""
-    rng = seeding.Streams(seed, STREAMS).rng("policy checks")
-    config = JacoConfig(bowl_uniform=p.train_bowl_uniform)
-    starts = []
-    for _ in range(p.policy_checks):
-        bowl = config.random_bowl(rng)
-        starts.append((short_range.start_poses(cell, bowl, 1, rng)[0], bowl))
-    ev = evaluate(cell, controller, starts, "policy checks")
-    rows = [
-        (run.hand[-1], run.success, run.tool[-1], np.asarray(bowl), run.lift)
-        for run, bowl in zip(ev.runs, ev.bowls, strict=True)
-        if run.outcome in ("grasped", "dropped")
-    ]
-    sim_time = cell.config.control_period * sum(r.steps for r in ev.runs)
-    if not rows:
-        z = np.zeros
-        return success.GraspTests(z((0, 2)), z(0, bool), z((0, 3)), z((0, 2)), z(0), sim_time)
-    points, ok, tool, bowls, lift = (np.array(c) for c in zip(*rows, strict=True))
-    return success.GraspTests(points, ok.astype(bool), tool, bowls, lift, sim_time)
-
-
-def refine(cell, result: nfq.TrainingResult, pred: dict, seed: int, p: SRCProtocol):
-    """Ours: σ refitted with the SRC's own grasp tests (:func:`policy_checks`), then NFQ's stored
-    transitions relabelled with the new cost and ``p.refit_updates`` more offline updates.
-
-    Why: the SRC grasps at the first state with σ ≥ θ that its path meets, and NFQ searches
-    hard for such states, so it finds the few places where σ claims success wrongly, which
-    uniform tests, even where σ is high, rarely sample. Its own tests label exactly those
-    places. Returns (the refined training result, ``pred`` updated: σ, its tests and held-out
-    figures, and the SRC's tests)."""
-    mean = q_mlp.MeanQ([q_function(result, w) for w in result.policies])
-    own = policy_checks(cell, short_range.ShortRangeController(mean, pred["predictor"]), seed, p)
-    train = pred["train"].extend(own)
-    predictor = success.SuccessPredictor(pred["predictor"].config)  # same initial weights
-    history = predictor.fit(train.points, train.success)
-    predictor.heights = pred["predictor"].heights
-    cost = PredictorCost.of(predictor)
-    data = nfq.relabel(result.transitions, cost.goals, cost.step_cost)
-    refined = nfq.refit(result, data, p.refit_updates, progress)
-    sigma = predictor(pred["held"].points)
-    precision, recall = success.precision_recall(sigma, pred["held"].success,
-                                                 predictor.config.threshold)  # fmt: skip
-    updated = {**pred, "predictor": predictor, "train": train, "history": history,
-               "accuracy": success.accuracy(sigma, pred["held"].success),
-               "precision": precision, "recall": recall, "policy_checks": own,
-               "first_precision": pred["precision"]}  # fmt: skip
-    return refined, updated
 
 
 def select_policy(cell, result: nfq.TrainingResult, predictor, seed: int, p: SRCProtocol):

@@ -27,7 +27,6 @@ from course_lib.lr.src_protocol import (
     gate,
     progress,
     q_function,
-    refine,
     select_policy,
     train_predictor,
 )
@@ -104,6 +103,15 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     predictor = pred["predictor"]
     predictor.heights = gate(p)
     cfg = pred["predictor"].config
+    predictor.save(
+        report.artifact(short_range.PREDICTOR_PATH.name),
+        {
+            **meta,
+            "heldout_accuracy": pred["accuracy"],
+            "heldout_precision": pred["precision"],
+        },
+    )
+    success.save_grasp_tests(report.artifact(TESTS_FILE.name), pred["train"], pred["held"], meta)
     t_pred = time.perf_counter()
 
     streams = seeding.Streams(seed, STREAMS)
@@ -115,15 +123,6 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         progress=progress,
         cell_config=JacoConfig(bowl_uniform=p.train_bowl_uniform),
     )
-    episodes_transitions = len(result.transitions)
-    if p.policy_checks:
-        result, pred = refine(cell, result, pred, seed, p)
-        predictor = pred["predictor"]
-    predictor.save(
-        report.artifact(short_range.PREDICTOR_PATH.name),
-        {**meta, "heldout_accuracy": pred["accuracy"], "heldout_precision": pred["precision"]},
-    )
-    success.save_grasp_tests(report.artifact(TESTS_FILE.name), pred["train"], pred["held"], meta)
     t_nfq = time.perf_counter()
 
     sel = select_policy(cell, result, predictor, seed, p)
@@ -144,9 +143,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     fmap = failure_map(cell, controller, p)
     t_eval = time.perf_counter()
 
-    own = pred.get("policy_checks")
     interaction = sum(e["steps"] for e in result.episodes) * cell.config.control_period
-    interaction += own.sim_time if own is not None else 0.0  # the SRC's own runs
     figures = {
         "predictor_samples": len(pred["train"]),
         "predictor_heldout_samples": len(pred["held"]),
@@ -157,13 +154,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         "nfq_episodes": config.episodes,
         "nfq_offline_updates": config.offline_updates,
         "nfq_updates": result.learner.updates,
-        "nfq_transitions": episodes_transitions,
-        "predictor_policy_checks": 0 if own is None else len(own),
-        "predictor_policy_check_failures": 0 if own is None else int((~own.success).sum()),
-        "predictor_precision_before_policy_checks": round(
-            pred.get("first_precision", pred["precision"]), 4
-        ),
-        "nfq_refit_updates": p.refit_updates if p.policy_checks else 0,
+        "nfq_transitions": len(result.transitions),
         "policies_all_success": sel["all_success"],
         "best_policy": sel["best"],
         "src_policy": f"mean of the last {len(result.policies)}" if p.act_on_mean else "best",
@@ -214,13 +205,11 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         f"""
 {len(pred["train"])} real grasp tests (tool {p.heights[0]}–{p.heights[1]} m above the table,
 uniform offsets within ±15 × ±12 cm of the bowl, {cfg.checks} of them kept only where a first
-fit's σ ≥ {cfg.check_level}, {figures["predictor_policy_checks"]} made by the SRC itself after NFQ,
-{figures["predictor_policy_check_failures"]} of them failed) trained the predictor, the mean of
+fit's σ ≥ {cfg.check_level}) trained the predictor, the mean of
 {cfg.ensemble} 2–30–1 nets (Rprop, {cfg.epochs} epochs each); {len(pred["held"])} fresh tests
 measured it. NFQ ran {config.episodes} alternating greedy /
 ε-greedy episodes (ε = {config.epsilon}, ≤ {config.max_steps} steps of 100 ms) with one update
-each, then {config.offline_updates} offline updates on {episodes_transitions} transitions, and
-{figures["nfq_refit_updates"]} more on them relabelled with the refitted σ;
+each, then {config.offline_updates} offline updates on {len(result.transitions)} transitions;
 the last {p.selected_from} policies were tested as in LR §VI-C,D, and the SRC acts on
 {figures["src_policy"]} (LR: the best one). σ's verdict (goal and grasp
 signal) counted only at tool heights {gate(p) or "any"} m. Time: predictor
