@@ -61,9 +61,10 @@ def table(summary: dict) -> str:
     for section in sections:
         s = summary[section]
         failed = f"; failed: {sorted(s['failed'])}" if s["failed"] else ""
+        wall = "–" if s.get("wall_s") is None else f"{s['wall_s']:.0f} s"  # None: seeds run apart
         lines.append(
             f"- {section}: seeds {', '.join(map(str, s['seeds']))} on {s.get('processor', '–')}, "
-            f"{s.get('wall_s', float('nan')):.0f} s wall (`{s.get('command', '')}`){failed}"
+            f"{wall} wall (`{s.get('command', '')}`){failed}"
         )
     lines += [
         "",
