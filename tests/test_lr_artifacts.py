@@ -36,7 +36,11 @@ def test_predictor_reproduces_its_stored_heldout_figures(results):
     predictor = success.load_predictor(short_range.PREDICTOR_PATH)
     train, held, meta = success.load_grasp_tests(lr_src.TESTS_FILE)
     figures = results["figures"]
-    assert len(train) == figures["predictor_samples"] == predictor.config.samples
+    assert (
+        len(train)
+        == figures["predictor_samples"]
+        == predictor.config.samples + predictor.config.checks
+    )
     sigma = predictor(held.points)
     assert success.accuracy(sigma, held.success) == pytest.approx(
         figures["predictor_heldout_accuracy"], abs=1e-4
