@@ -35,6 +35,9 @@ def test_a_row_per_figure_with_the_failed_seeds_counted():
     block = rf.table(SUMMARY)
     assert "| 05–06 | SRC success rate | 1 | 0.955 | 0.93 – 0.98 | 2 of 3 |" in block
     assert "| 05–06 | none | – | – | – – – | 2 of 3 |" in block
+    one = {"lr-src": {**SUMMARY["lr-src"], "failed": {}}}  # a figure only one seed gave
+    one["lr-src"]["figures"] = {"x": {**SUMMARY["lr-src"]["figures"]["src_success_rate"], "n": 1}}
+    assert "| 0.955 | 0.93 – 0.98 | 1 of 3 |" in rf.table(one)
     assert "failed: ['2']" in block and "test CPU" in block and "12 s wall" in block
     apart = {"lr-src": {**SUMMARY["lr-src"], "wall_s": None}}  # seeds run at different times
     assert "test CPU, – wall" in rf.table(apart)

@@ -51,8 +51,9 @@ def table(summary: dict) -> str:
     for section in sections:
         s = summary[section]
         ok = len(s["seeds"]) - len(s["failed"])
-        seeds = f"{ok} of {len(s['seeds'])}" if s["failed"] else str(ok)
         for f in s["figures"].values():
+            n = f.get("n", ok)  # seeds that gave this figure a value
+            seeds = f"{n} of {len(s['seeds'])}" if n < len(s["seeds"]) else str(n)
             lines.append(
                 f"| {CHAPTERS.get(section, '')} | {f['label']} | {_number(f['paper'])} | "
                 f"{_number(f['median'])} | {_number(f['min'])} – {_number(f['max'])} | {seeds} |"
