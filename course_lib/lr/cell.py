@@ -283,7 +283,7 @@ class JacoCell:
         """Apply an action for one control period without rendering anything."""
         a = self.check_action(action)
         cfg = self.config
-        step = a * cfg.speed * cfg.control_period
+        step = a * cfg.step
         self._command = np.clip(self._command + step, cfg.travel_low, cfg.travel_high)
         self._period_to(self._world(self._command))
 

@@ -153,6 +153,11 @@ class JacoConfig:
         """Upper corner of the box the tool may move in (see :attr:`travel_low`)."""
         return self.area_high + np.array([self.travel_margin, 0.0, 0.0])
 
+    @property
+    def step(self) -> float:
+        """m the tool moves per action component in one control period (``JacoCell.step``)."""
+        return self.speed * self.control_period
+
     def random_start(self, rng: np.random.Generator) -> np.ndarray:
         """A start pose as LR §VI-C: the tool uniform over the area's x-y at ``start_height``."""
         lo, hi = self.area_low, self.area_high

@@ -189,9 +189,8 @@ class JacoGraspEnv(gym.Env):
         if isinstance(action, bool | np.bool_) or not self.action_space.contains(action):
             raise ValueError(f"action must be an integer in 0..26, got {action!r}")
         direction = action_to_direction(int(action))
-        step = self.config.speed * self.config.control_period
         heights = getattr(self.cost, "heights", None)
-        obs = self.cell.step(hold_height(direction, self._obs.tool[2], heights, step))
+        obs = self.cell.step(hold_height(direction, self._obs.tool[2], heights, self.config.step))
         self._steps += 1
         truncated = self._steps >= self.max_steps
         if obs.hand is None:  # failure: the bowl left the hand camera's view

@@ -56,14 +56,13 @@ class ShortRangeController:
     (σ ≥ θ at the heights where σ's verdict counts, :meth:`SuccessPredictor.grasp_now`) and
     bounds the heights it moves in (:func:`course_lib.lr.env.hold_height`, as in training).
 
-    ``step``: m the tool moves per action component and control period (the cell's
-    ``speed × control_period``)."""
+    ``step``: m the tool moves per action component and control period (``JacoConfig.step``)."""
 
     def __init__(
         self,
         q: q_mlp.GreedyQ,
         predictor: SuccessPredictor,
-        step: float = JacoConfig().speed * JacoConfig().control_period,
+        step: float = JacoConfig().step,
     ):
         self.q, self.predictor = q, predictor
         self.step = validate.positive(step, "step")

@@ -42,7 +42,7 @@ from course_lib.core import nfq, parallel, q_mlp, seeding
 from course_lib.core.progress import bar as progress
 from course_lib.lr import short_range, success
 from course_lib.lr.activation import in_activation_area
-from course_lib.lr.cell import JacoCell
+from course_lib.lr.cell import JacoCell, JacoConfig
 
 # The experiment's random streams (course_lib.core.seeding); each draw has its own.
 STREAMS = {
@@ -89,6 +89,11 @@ class SRCProtocol:
     # torch threads (ours): the figures depend on the count (summation order), so it is part of
     # the protocol
     threads: int = 2
+
+    @property
+    def training_cell(self) -> JacoConfig:
+        """The cell config of NFQ's episodes (and of DQN's, its peer): the bowl as set above."""
+        return JacoConfig(bowl_uniform=self.train_bowl_uniform)
 
     def __post_init__(self) -> None:
         for name in ("selection_starts", "displaced_starts", "final_starts", "threads"):

@@ -150,7 +150,7 @@ def run(seed: int, report: Report, protocol: DQNProtocol = DQNProtocol()) -> dic
     gate = p.src.heights if p.src.gate_heights else None
     predictor.heights = gate  # σ's verdict counts at the SRC protocol's heights
     env, base, scaling = dqn_baseline.make_env(
-        predictor, gate, p.src.nfq.max_steps, JacoConfig(bowl_uniform=p.src.train_bowl_uniform)
+        predictor, gate, p.src.nfq.max_steps, p.src.training_cell
     )
     config = dqn_baseline.DQNConfig(round(p.exploration * budget), p.threads)
     starts = final_starts(cell, seed, p.src)

@@ -18,7 +18,7 @@ import torch
 
 from course_lib.core import artifacts, nfq, paths, q_mlp, saved_policies, seeding
 from course_lib.lr import short_range, success
-from course_lib.lr.cell import JacoCell, JacoConfig
+from course_lib.lr.cell import JacoCell
 from course_lib.lr.src_protocol import (
     STREAMS,
     SRCProtocol,
@@ -121,7 +121,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         config,
         seed=streams.int_seed("episodes"),
         progress=progress,
-        cell_config=JacoConfig(bowl_uniform=p.train_bowl_uniform),
+        cell_config=p.training_cell,
     )
     t_nfq = time.perf_counter()
 
