@@ -234,16 +234,24 @@ def test_committed_network_reaches_the_reference():
     assert max(ranges) < 0.12 and np.median(ranges) < 0.08, ranges  # mm
 
 
-def test_broyden_baseline_converges(cell):
+def test_broyden_baseline_converges():
+    """From one start under five draws of the sensor noise (a fresh cell each, so no other
+    test's draws matter). Measured at noise seeds 0–4: 4 converged, final/initial image error
+    0.05–0.26 (median 0.073); Broyden is the unreliable baseline (Chapter 04)."""
     config = protocol.WHConfig(report_step=30, max_steps=120)
-    cell.place(cell.reference)
-    s_ref = E.goal_pattern(cell, 5)
     scale = np.r_[[5.0] * 8, [3.0] * 4]  # px, mm: the spread of S over the training range
-    run = baselines.broyden_run(
-        cell, protocol.motion_si([2, -2, 1, 3, -3, 3]), s_ref, cell.reference, config, scale
-    )
-    assert run.converged, run.reason
-    assert run.image_error()[-1] < 0.1 * run.image_error()[0]
+    converged, ratios = 0, []
+    for noise_seed in range(5):
+        cell = wh.WHCell(seed=noise_seed)
+        cell.place(cell.reference)
+        s_ref = E.goal_pattern(cell, 5)
+        run = baselines.broyden_run(
+            cell, protocol.motion_si([2, -2, 1, 3, -3, 3]), s_ref, cell.reference, config, scale
+        )
+        cell.close()
+        converged += run.converged
+        ratios.append(run.image_error()[-1] / run.image_error()[0])
+    assert converged >= 3 and np.median(ratios) < 0.1, (converged, ratios)
 
 
 def test_guard_stops_the_servo_on_a_fault(cell):
