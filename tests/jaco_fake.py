@@ -175,8 +175,8 @@ class FakeSRC:
     """The combined system's view of an SRC for the fake: ``policy``'s actions, and σ ≥ 0.95 of
     ``predictor`` (at the hand point) as the decision to grasp."""
 
-    def __init__(self, predictor=zone_predictor, policy=scripted_src):
-        self.predictor, self.policy = predictor, policy
+    def __init__(self, predictor=zone_predictor, policy=scripted_src, heights=None):
+        self.predictor, self.policy, self.heights = predictor, policy, heights
 
     def __call__(self, obs: FakeObservation) -> np.ndarray:
         return self.policy(obs)

@@ -148,6 +148,8 @@ def test_frame_strip_shows_each_view_at_each_chosen_frame(wh_run):
 class Approach:
     """A stand-in SRC: heads for the bowl's rim zone, grasps when within 5 mm of it."""
 
+    heights = None  # it acts at any height
+
     def __init__(self, cell, target):
         self.cell, self.target = cell, np.asarray(target, float)
 

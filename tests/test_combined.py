@@ -102,6 +102,39 @@ def test_the_src_alone_decides_to_grasp(model):
     assert any(f.mode == combined.SRC and f.sigma == 1.0 for f in result.frames)
 
 
+def test_the_src_takes_charge_only_at_its_heights(model):
+    """High above the bowl, with the bowl already in the activation area: an SRC trained at
+    8-12 cm gets the tool only after the LRC has brought it down to its height (LR §VII); an
+    SRC without heights takes charge at once; with the table camera blind the SRC acts anyway."""
+    runs = {}
+    for name, heights, table_blind in [
+        ("gated", (0.08, 0.12), False),
+        ("any height", None, False),
+        ("table blind", (0.08, 0.12), True),
+    ]:
+        cell = FakeCell()
+        cell.reset(tool_xyz=(0.0, 0.0, 0.20), bowl_xy=(0.0, 0.0))
+        assert combined.in_activation_area(cell.observe().hand)
+        cell.table_blind = table_blind
+        src = FakeSRC(heights=heights)
+        runs[name] = combined.run_attempt(cell, model, src, CombinedConfig(max_time=3.0),
+                                          record=True)  # fmt: skip
+    gated = runs["gated"].frames
+    assert gated[0].mode == combined.LRC
+    first_src = next(f for f in gated if f.mode == combined.SRC)
+    assert 0.08 <= first_src.tool[2] <= 0.12 and runs["gated"].lrc_frames > 0
+    assert all(f.mode != combined.SRC for f in gated if f.tool[2] > 0.12 + 1e-9)
+    assert runs["any height"].frames[0].mode == combined.SRC
+    assert runs["table blind"].frames[0].mode == combined.SRC
+
+
+def test_in_heights():
+    assert combined.in_heights(0.5, None)
+    assert combined.in_heights(0.08, (0.08, 0.12)) and combined.in_heights(0.12, (0.08, 0.12))
+    assert not combined.in_heights(0.121, (0.08, 0.12))
+    assert not combined.in_heights(0.079, (0.08, 0.12))
+
+
 def test_object_out_of_sight_holds_still_and_gives_up(model):
     cell = FakeCell()
     cell.reset(tool_xyz=(0.1, 0.05, 0.15), bowl_xy=(-0.1, 0.0))

@@ -2,8 +2,9 @@
 
 Every control period (100 ms) the system looks at both cameras and picks one controller:
 
-1. the object is in the hand camera's activation area, ``max_i |ι_i^H| ≤ 0.9`` (LR §IV-A):
-   if the short-range controller (SRC) decides to grasp — its success predictor fires,
+1. the object is in the hand camera's activation area, ``max_i |ι_i^H| ≤ 0.9`` (LR §IV-A), and
+   the tool is at the heights the short-range controller (SRC) acts in (``src.heights``; see
+   below): if the SRC decides to grasp — its success predictor fires,
    ``σ(ι^H) ≥ θ`` (LR §VI-A), at a height where σ's verdict counts — the fingers close (the real
    grasp test); otherwise the SRC takes one action;
 2. otherwise, if the table camera sees the object, the long-range controller (LRC) moves the tool
@@ -11,6 +12,13 @@ Every control period (100 ms) the system looks at both cameras and picks one con
 3. otherwise neither camera sees it: a sensor fault. The arm holds still (zero motion) — it is
    never driven blind — and the attempt is abandoned as ``object_lost`` once the object has
    been out of sight for ``lost_timeout`` seconds.
+
+The SRC takes charge only in the states it was trained from (LR §VII: it started 10 cm above
+the table in training, and the LRC holds that height for this reason). A start high above the
+bowl may already show the bowl in the activation area; there the LRC first brings the tool down
+to its height — the SRC never saw such a height and comes to rest above the band where σ's
+verdict counts. Only when the table camera does not see the object does the SRC act at any
+height: it is then the one controller that sees it.
 
 One refinement (``CombinedConfig.settle_first``, on by default): a hand-over from the LRC waits
 until the LRC's move has arrived at its target, 10 cm above the table and nearly at rest — the
@@ -88,6 +96,15 @@ class ShortRangePolicy(Protocol):
     def sigma(self, observation: HandObservation, /) -> float | None:
         """σ(ι^H) for the record (None where the hand camera does not see the object)."""
 
+    @property
+    def heights(self) -> tuple[float, float] | None:
+        """The tool heights τ_z (m) the SRC acts in (those it was trained in), or None: any."""
+
+
+def in_heights(tool_z: float, heights: tuple[float, float] | None) -> bool:
+    """τ_z within ``heights`` (None: every height is)."""
+    return heights is None or heights[0] - 1e-9 <= float(tool_z) <= heights[1] + 1e-9
+
 
 @dataclass
 class Frame:
@@ -133,8 +150,9 @@ def run_attempt(
 ) -> Attempt:
     """One grasp attempt from the cell's current state with the LRC → SRC hand-over (LR §VIII).
 
-    ``src`` is the short-range controller: its action while it is in charge, and its
-    ``should_grasp`` the one decision to close the fingers (σ ≥ θ where σ's verdict counts, as in
+    ``src`` is the short-range controller: its action while it is in charge (in the activation
+    area and at ``src.heights``, see the module docstring), and its ``should_grasp`` the one
+    decision to close the fingers (σ ≥ θ where σ's verdict counts, as in
     Chapter 06's runs). ``bowl_path`` moves the bowl kinematically between frames
     (turntable); ``observer`` perturbs what the controllers see (image noise).
     ``closing_delay(cell)`` is the time the cell's grasp test still needs before the fingers
@@ -167,6 +185,8 @@ def run_attempt(
     still, anchor = 0, None  # SRC frames without change, and the state they are compared with
     while cell.time - t0 < config.max_time - 1e-9:
         mode = choose_mode(obs.hand, obs.table, config.activation)
+        if mode == SRC and obs.table is not None and not in_heights(obs.tool[2], src.heights):
+            mode = LRC  # the SRC acts only at its heights: the LRC brings the tool there first
         if mode == SRC and last == LRC and not settled:
             mode = LRC if obs.table is not None else HOLD  # let the LRC's move finish first
         sigma = src.sigma(obs) if mode == SRC else None

@@ -46,6 +46,8 @@ def rim_grasp_point(cell: Cell, height: float = 0.10) -> np.ndarray:
 class ScriptedSRC:
     """A stand-in SRC that steps towards :func:`rim_grasp_point` (it cheats: true positions)."""
 
+    heights = None  # it acts at any height
+
     def __init__(self, cell: Cell):
         self.cell = cell
 
