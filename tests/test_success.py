@@ -142,47 +142,6 @@ def test_an_ensemble_is_the_mean_of_its_nets_and_round_trips(tmp_path):
     assert loaded.config.ensemble == 3
 
 
-def test_the_verdict_with_a_margin_is_the_least_sigma_on_its_circle(tmp_path, trained):
-    """margin 0: the verdict is σ; margin r: the least σ over the point and a circle of radius
-    r around it (brute force on 720 angles, which can only find a lower minimum), so the goal
-    region shrinks from its edge; the margin is saved with the predictor."""
-    pred, _ = trained
-    pts = np.random.default_rng(5).uniform(-0.9, 0.9, (200, 2))
-    np.testing.assert_array_equal(pred.verdict(pts), pred(pts))
-    wide = success.SuccessPredictor(dataclasses.replace(pred.config, margin=0.05))
-    wide.models = pred.models
-    angles = np.linspace(0, 2 * np.pi, 720, endpoint=False)
-    ring = 0.05 * np.column_stack([np.cos(angles), np.sin(angles)])
-    brute = np.array([min(pred(p), pred(p + ring).min()) for p in pts])
-    v = wide.verdict(pts)
-    assert np.all(v <= pred(pts)) and np.all(v >= brute - 1e-12)
-    np.testing.assert_allclose(v, brute, atol=0.01)
-    assert wide.verdict(pts[0]) == pytest.approx(v[0])
-    goal, kept = pred(pts) >= success.THETA, v >= success.THETA
-    assert kept.sum() < goal.sum() and not np.any(kept & ~goal)
-    loaded = success.load_predictor(wide.save(tmp_path / "m.npz"))
-    assert loaded.config.margin == 0.05
-    np.testing.assert_array_equal(loaded.verdict(pts), v)
-
-
-def test_the_grasp_decision_and_the_cost_use_the_verdict(trained):
-    """A point where σ ≥ θ but not on the margin's circle: no grasp, and a step cost (the SRC's
-    goal); without the margin the same point is a goal."""
-    from types import SimpleNamespace
-
-    from course_lib.lr.env import PredictorCost
-
-    pred, _ = trained
-    wide = success.SuccessPredictor(dataclasses.replace(pred.config, margin=0.05))
-    wide.models = pred.models
-    pts = np.random.default_rng(6).uniform(-0.9, 0.9, (400, 2))
-    edge = pts[(pred(pts) >= success.THETA) & (wide.verdict(pts) < success.THETA)][0]
-    obs = SimpleNamespace(hand=edge, tool=np.array([0.0, 0.0, 0.10]))
-    assert pred.grasp_now(obs) and not wide.grasp_now(obs)
-    assert PredictorCost.of(pred)(obs) == (0.0, True)
-    assert PredictorCost.of(wide)(obs) == (success.STEP_COST, False)
-
-
 @pytest.mark.parametrize(
     "field, value",
     [
@@ -193,8 +152,6 @@ def test_the_grasp_decision_and_the_cost_use_the_verdict(trained):
         ("ensemble", 0),
         ("checks", -1),
         ("check_level", 1.0),
-        ("margin", -0.01),
-        ("margin", 0.6),
     ],
 )
 def test_config_rejects_invalid_values_naming_the_field(field, value):
