@@ -120,7 +120,7 @@ def make_env(
     state scaling)."""
     cfg = predictor.config
     base = JacoGraspEnv(
-        cost=PredictorCost(predictor.verdict, cfg.threshold, cfg.step_cost, heights),
+        cost=PredictorCost(predictor, cfg.threshold, cfg.step_cost, heights),
         config=cell_config,
         max_steps=max_steps,
     )

@@ -98,10 +98,9 @@ class PredictorCost:
 
     @classmethod
     def of(cls, predictor: SuccessPredictor) -> PredictorCost:
-        """The cost a trained predictor defines: its σ (:meth:`SuccessPredictor.verdict`), θ,
-        step cost and height range."""
+        """The cost a trained predictor defines: its σ, θ, step cost and height range."""
         cfg = predictor.config
-        return cls(predictor.verdict, cfg.threshold, cfg.step_cost, predictor.heights)
+        return cls(predictor, cfg.threshold, cfg.step_cost, predictor.heights)
 
     def __call__(self, obs: Observation) -> tuple[float, bool]:
         sigma = float(self.success(np.asarray(obs.hand)))

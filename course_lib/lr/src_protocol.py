@@ -60,9 +60,8 @@ STREAMS = {
 class SRCProtocol:
     """The protocol's sizes; LR §VI's where the paper gives them."""
 
-    # LR §VI-A,B; ours: 5 nets, 150 more tests where the first fit's σ ≥ 0.5, and σ ≥ θ asked
-    # 0.02 image units inside the edge of its claim (SuccessConfig.margin)
-    predictor: success.SuccessConfig = success.SuccessConfig(ensemble=5, checks=150, margin=0.02)
+    # LR §VI-A,B; ours: 5 nets, and 150 more tests where the first fit's σ ≥ 0.5
+    predictor: success.SuccessConfig = success.SuccessConfig(ensemble=5, checks=150)
     # LR §VI-C; ≤ 100 steps = 10 s per episode (ours: far starts can still reach a zone);
     # Riedmiller 2005's hint-to-goal with the last 50 goal states; each Q fitted from the
     # initial weights (ours: warm starts saturate the net)

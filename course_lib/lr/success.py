@@ -46,10 +46,6 @@ class SuccessConfig:
     # (:func:`fit_checked`); 0: LR's single fit on the uniform tests
     checks: int = 0
     check_level: float = 0.5
-    # ours (0 in LR): σ's verdict — the SRC's goal and the decision to grasp — needs σ ≥ θ on a
-    # circle of this radius (image units) around the hand point as well as at it
-    # (:meth:`SuccessPredictor.verdict`)
-    margin: float = 0.0
     seed: int = 0  # initial weights
 
     def __post_init__(self) -> None:
@@ -61,7 +57,6 @@ class SuccessConfig:
         validate.count(self.heldout, "heldout")
         validate.count(self.checks, "checks")
         validate.real(self.check_level, "check_level", low=0.0, high=1.0, open_high=True)
-        validate.real(self.margin, "margin", low=0.0, high=0.5)
         validate.count(self.seed, "seed")
 
 
@@ -109,10 +104,6 @@ def _points(points: ArrayLike) -> np.ndarray:
     if not np.isfinite(p).all():
         raise ValueError("points contain non-finite values (a missing detection is not a point)")
     return p
-
-
-_ANGLES = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
-_CIRCLE = np.vstack([[0.0, 0.0], np.column_stack([np.cos(_ANGLES), np.sin(_ANGLES)])])
 
 
 class SuccessPredictor:
@@ -165,28 +156,12 @@ class SuccessPredictor:
         check_heights(heights)
         self._heights = None if heights is None else (float(heights[0]), float(heights[1]))
 
-    def verdict(self, points: np.ndarray) -> np.ndarray | float:
-        """The σ that σ ≥ θ is decided on: σ at each point, or with ``config.margin`` > 0 the
-        least σ over the point and 16 points on the circle of that radius around it (ours).
-
-        The greedy SRC reaches its goal where σ first crosses θ: at the edge of σ ≥ θ, where
-        σ's few grasp tests say least. The margin asks for σ ≥ θ a little way inside the edge.
-        """
-        r = self.config.margin
-        if r == 0.0:
-            return self(points)
-        single = np.ndim(points) == 1
-        p = _points(points)
-        ring = p[:, None, :] + r * _CIRCLE[None, :, :]  # (n, 17, 2), the centre first
-        s = np.asarray(self(ring.reshape(-1, 2))).reshape(len(p), -1).min(axis=1)
-        return float(s[0]) if single else s
-
     def grasp_now(self, observation: HandObservation) -> bool:
-        """Close the fingers now? σ's :meth:`verdict` ≥ θ at a height where σ's verdict counts
+        """Close the fingers now? σ(ι^H) ≥ θ at a height where σ's verdict counts
         (:func:`is_goal`); False when the hand camera does not see the bowl."""
         if observation.hand is None:
             return False
-        sigma = float(self.verdict(np.asarray(observation.hand, dtype=float)))
+        sigma = float(self(np.asarray(observation.hand, dtype=float)))
         return is_goal(sigma, observation.tool, self.config.threshold, self.heights)
 
     def cost(self, point: np.ndarray) -> float:
