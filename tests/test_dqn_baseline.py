@@ -179,3 +179,27 @@ def test_dqn_trains_in_the_src_s_cell_config():
     bowls = {round(base.reset(seed=s)[1]["bowl"][0], 4) for s in range(8)}
     base.close()
     assert len(bowls) == 8  # uniform bowl positions, not LR's three
+
+
+def test_starts_in_goal_counts_the_starts_where_any_policy_grasps(predictor):
+    """σ ≡ 0: no start is a goal; σ ≡ 1: every start is; the committed σ: those where it fires
+    at the start, counted one by one."""
+    from course_lib.lr.cell import JacoCell
+
+    class Always(NoGoal):
+        def __call__(self, points):
+            return 1.0 if np.ndim(points) == 1 else np.ones(len(points))
+
+    p = lr_dqn.DQNProtocol()
+    n = len(p.src.final_bowls) * p.src.final_starts
+    with JacoCell(render_table=False) as cell:
+        never, always = NoGoal(heights=HEIGHTS), Always(heights=HEIGHTS)
+        assert lr_dqn.starts_in_goal(cell, 0, never, p) == 0
+        assert lr_dqn.starts_in_goal(cell, 0, always, p) == n
+        sigma = success.load_predictor(short_range.PREDICTOR_PATH)
+        sigma.heights = HEIGHTS
+        by_hand = sum(
+            sigma.grasp_now(cell.reset(tool_xyz=t, bowl_xy=b))
+            for t, b in lr_dqn.final_starts(cell, 0, p.src)
+        )
+        assert 0 < lr_dqn.starts_in_goal(cell, 0, sigma, p) == by_hand < n

@@ -93,6 +93,17 @@ def final_starts(cell: JacoCell, seed: int, p: src_protocol.SRCProtocol) -> list
     ]
 
 
+def starts_in_goal(
+    cell: JacoCell, seed: int, predictor: success.SuccessPredictor, p: DQNProtocol = DQNProtocol()
+) -> int:
+    """How many of :func:`final_starts` are goals already (σ ≥ θ at σ's heights): any policy,
+    even one that never moves, grasps there — the floor of the success figure."""
+    return sum(
+        predictor.grasp_now(cell.reset(tool_xyz=t, bowl_xy=b))
+        for t, b in final_starts(cell, seed, p.src)
+    )
+
+
 def _key(multiple: int) -> str:
     return f"{multiple}x"
 
