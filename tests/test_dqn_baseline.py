@@ -181,7 +181,7 @@ def test_dqn_trains_in_the_src_s_cell_config():
     assert len(bowls) == 8  # uniform bowl positions, not LR's three
 
 
-def test_starts_in_goal_counts_the_starts_where_any_policy_grasps(predictor):
+def test_starts_in_goal_counts_the_starts_where_any_policy_grasps():
     """σ ≡ 0: no start is a goal; σ ≡ 1: every start is; the committed σ: those where it fires
     at the start, counted one by one."""
     from course_lib.lr.cell import JacoCell

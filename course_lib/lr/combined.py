@@ -16,11 +16,11 @@ Every control period (100 ms) the system looks at both cameras and picks one con
 The SRC takes charge only in the states it was trained from (LR §VII: it started 10 cm above
 the table in training, and the LRC holds that height for this reason). A start high above the
 bowl may already show the bowl in the activation area; there the LRC first brings the tool down
-to its height — the SRC never saw such a height and comes to rest above the band where σ's
-verdict counts. Only when the table camera does not see the object does the SRC act at any
-height: it is then the one controller that sees it.
+to its height. Handed such a start, the SRC — which never saw such a height — would come to rest
+above the band where σ's verdict counts. Only when the table camera does not see the object
+does the SRC act at any height: it is then the one controller that sees it.
 
-One refinement (``CombinedConfig.settle_first``, on by default): a hand-over from the LRC waits
+A second refinement (``CombinedConfig.settle_first``, on by default): a hand-over from the LRC waits
 until the LRC's move has arrived at its target, 10 cm above the table and nearly at rest — the
 state the SRC was trained from (LR §VII fixes the LRC's height for this reason). Handing over as
 soon as the bowl enters the activation area gives the SRC states it never saw in training
