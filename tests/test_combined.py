@@ -255,6 +255,11 @@ def test_choose_mode_cases():
     assert combined.choose_mode(None, np.zeros(2)) == combined.LRC
     assert combined.choose_mode(np.array([0.95, 0.2]), None) == combined.HOLD
     assert combined.choose_mode(None, None) == combined.HOLD
+    band, t = (0.08, 0.12), np.zeros(2)
+    assert combined.choose_mode(np.array([0.5, 0.2]), t, 0.9, 0.10, band) == combined.SRC
+    assert combined.choose_mode(np.array([0.5, 0.2]), t, 0.9, 0.20, band) == combined.LRC
+    assert combined.choose_mode(np.array([0.5, 0.2]), None, 0.9, 0.20, band) == combined.SRC
+    assert combined.choose_mode(np.array([0.5, 0.2]), t, 0.9, 0.20, None) == combined.SRC
 
 
 def test_largest_safe_error():

@@ -74,13 +74,26 @@ class CombinedConfig:
 
 
 def choose_mode(
-    hand: np.ndarray | None, table: np.ndarray | None, activation: float = ACTIVATION
+    hand: np.ndarray | None,
+    table: np.ndarray | None,
+    activation: float = ACTIVATION,
+    tool_z: float | None = None,
+    heights: tuple[float, float] | None = None,
 ) -> str:
-    """Which controller acts this frame: "src" in the activation area, else "lrc" if the table
-    camera sees the object, else "hold" (sensor fault: stand still)."""
+    """Which controller acts this frame: "src" in the activation area with the tool at the SRC's
+    ``heights`` (None: any; see the module docstring), else "lrc" if the table camera sees the
+    object, else "hold" (sensor fault: stand still). With the table camera blind the SRC acts
+    at any height."""
     if in_activation_area(hand, activation):
-        return SRC
+        if table is None or tool_z is None or in_heights(tool_z, heights):
+            return SRC
+        return LRC  # the LRC brings the tool to the SRC's heights first
     return LRC if table is not None else HOLD
+
+
+def in_heights(tool_z: float, heights: tuple[float, float] | None) -> bool:
+    """τ_z within ``heights`` (None: every height is)."""
+    return heights is None or heights[0] - 1e-9 <= float(tool_z) <= heights[1] + 1e-9
 
 
 class ShortRangePolicy(Protocol):
@@ -99,11 +112,6 @@ class ShortRangePolicy(Protocol):
     @property
     def heights(self) -> tuple[float, float] | None:
         """The tool heights τ_z (m) the SRC acts in (those it was trained in), or None: any."""
-
-
-def in_heights(tool_z: float, heights: tuple[float, float] | None) -> bool:
-    """τ_z within ``heights`` (None: every height is)."""
-    return heights is None or heights[0] - 1e-9 <= float(tool_z) <= heights[1] + 1e-9
 
 
 @dataclass
@@ -184,9 +192,7 @@ def run_attempt(
     settled, last = not config.settle_first, None
     still, anchor = 0, None  # SRC frames without change, and the state they are compared with
     while cell.time - t0 < config.max_time - 1e-9:
-        mode = choose_mode(obs.hand, obs.table, config.activation)
-        if mode == SRC and obs.table is not None and not in_heights(obs.tool[2], src.heights):
-            mode = LRC  # the SRC acts only at its heights: the LRC brings the tool there first
+        mode = choose_mode(obs.hand, obs.table, config.activation, obs.tool[2], src.heights)
         if mode == SRC and last == LRC and not settled:
             mode = LRC if obs.table is not None else HOLD  # let the LRC's move finish first
         sigma = src.sigma(obs) if mode == SRC else None
