@@ -361,6 +361,48 @@ def test_hand_written_backprop_matches_autograd_rprop(
         np.testing.assert_allclose(v, reference.weights()[k], rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.parametrize(
+    "output, hidden, patterns",
+    [
+        ("sigmoid", (20, 20), 34),  # one block, short: more threads than blocks
+        ("sigmoid", (20, 20), 66),
+        ("sigmoid", (20, 20), 2050),  # two chunks of 16 blocks on 2 threads, the last one short
+        (None, (5, 4), 3000),
+        ("sigmoid", (7, 9), 1500),
+    ],
+)
+def test_the_fused_fit_has_the_same_bits_at_every_thread_count(output, hidden, patterns):
+    """Threads share the blocks of patterns, but every gradient sum adds its terms in the
+    one-thread order: weights and losses agree bit for bit at 1, 2, 3 and 8 threads. Each
+    input comes twice, with targets on either side of the network's output, so the first
+    gradient is rounding noise, whose signs (all that Rprop uses) change with the order of any
+    sum; the check fails when B runs a chunk's blocks backwards."""
+    lib = fused_rprop.library()
+    if lib is None:
+        pytest.skip("no working C compiler here: the fused kernel is not built")
+    rng = np.random.default_rng(patterns)
+    q = q_mlp.QFunction(q_mlp.directions_3d(), [-1, -1, 0], [1, 1, 0.2], hidden, 2, output)
+    half = q.inputs(rng.uniform(-1, 1, (patterns // 2, 3)), rng.integers(27, size=patterns // 2))
+    with torch.no_grad():
+        out = q.model(half)[:, 0].numpy()
+    x = np.concatenate([half.numpy(), half.numpy()])
+    y = np.concatenate([out + 0.1, out - 0.1]).astype(np.float32)
+    start = torch.nn.utils.parameters_to_vector(q.model.parameters()).detach().numpy().copy()
+    sizes = [x.shape[1], *hidden, 1]
+    runs = []
+    for threads in (1, 2, 3, 8):
+        params = start.copy()
+        history = fused_rprop.fit(
+            lib, sizes, params, x, y, 20, output == "sigmoid", 0.1, (0.5, 1.2), (1e-6, 50.0),
+            threads=threads,
+        )  # fmt: skip
+        runs.append(params.tobytes() + history.tobytes())
+    assert not np.array_equal(params, start)
+    assert runs[1:] == runs[:1] * 3
+    with pytest.raises(ValueError, match="threads must be a whole number ≥ 1, got 0"):
+        fused_rprop.fit(lib, sizes, params, x, y, 1, True, 0.1, (0.5, 1.2), (1e-6, 50.0), 0)
+
+
 def test_the_fused_kernel_leaves_the_process_subnormal_floats():
     """The kernel is linked without compiler flags: a library linked with -ffast-math sets
     flush-to-zero for the whole process, and a kernel may not change it around a fit."""

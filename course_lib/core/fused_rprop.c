@@ -3,7 +3,9 @@
    The patterns are processed in blocks of P: forward pass, error and back-propagation of a
    block run one after another, so every intermediate stays in the first-level cache; products
    are register-blocked 4 units x P patterns, the gradient is summed lane-wise over the epoch.
-   Unit counts are padded to multiples of 4 with zero weights, which the gradient ignores.
+   Unit counts are padded to multiples of 4 with zero weights; the products skip the padded
+   rows and columns (the output layer's one unit, the inputs past a multiple of 4), which
+   changes no bit of the fit, only the time (a 14k-pattern fit: 0.27 -> 0.25 s).
    Rprop acts on the gradient's sign only, so the kernel back-propagates 2^64 times the error
    (exact: a power of two): on saturated sigmoids the deltas then stay normal floats instead
    of subnormal ones, each of which costs a microcode assist (a 14k-pattern fit on random
@@ -15,8 +17,15 @@
    the smallest normal float would avoid that but changes the inputs of the gradient sums, as
    flush-to-zero does.
    The optimiser is torch.optim.Rprop's step (iRprop-). Built and loaded by fused_rprop.py;
-   tests/test_nfq.py checks it against autograd and torch.optim.Rprop. */
+   tests/test_nfq.py checks it against autograd and torch.optim.Rprop, and that every thread
+   count gives the same bits. */
 #include <math.h>
+#include <pthread.h>
+#include <sched.h>
+#include <stdatomic.h>
+#ifdef __AVX512F__
+#include <immintrin.h>
+#endif
 #include <stdlib.h>
 #include <string.h>
 
@@ -32,6 +41,16 @@ typedef int vi __attribute__((vector_size(64)));
 
 static inline vf pick(vi mask, vf a, vf b) { return (vf)(((vi)a & mask) | ((vi)b & ~mask)); }
 
+/* lo <= t <= hi, NaN kept (pick's rule); vminps/vmaxps return their second operand for a NaN */
+static inline vf clamp(vf t, vf lo, vf hi) {
+#ifdef __AVX512F__
+    return (vf)_mm512_max_ps((__m512)lo, _mm512_min_ps((__m512)hi, (__m512)t));
+#else
+    t = pick(t > hi, hi, t);
+    return pick(t < lo, lo, t);
+#endif
+}
+
 /* 1 / (1 + e^t), t = -z, in vectors: e^t as Cephes' expf, t = n ln2 + r, e^r by its
    polynomial on |r| <= ln2/2, 2^n written into the exponent bits: within 2 ulp of the
    double-precision sigmoid for z in [-88, 110], as libm's expf and a division (-ffast-math,
@@ -42,8 +61,7 @@ static void sigmoid_rows(float *restrict z, int count) {
     const vf hi = (vf){} + 88.0f, lo = (vf){} - 17.0f;
     for (int i = 0; i < count; i += V) {
         vf t = -*(vf *)(z + i);
-        t = pick(t > hi, hi, t);
-        t = pick(t < lo, lo, t);
+        t = clamp(t, lo, hi);
         vi biased = __builtin_convertvector(t * 1.44269504088896341f + 127.5f, vi); /* n + 127 */
         vf n = __builtin_convertvector(biased - 127, vf);
         vf r = t - n * 0.693359375f;
@@ -58,10 +76,12 @@ static void sigmoid_rows(float *restrict z, int count) {
     }
 }
 
-/* out rows (outp x P) = W (outp x inp) . in rows (inp x P) + b, 4 output rows at a time */
-static void forward(int in_real, int inp, int outp, const float *restrict W,
-                    const float *restrict b, const float *restrict in, float *restrict out) {
-    for (int j = 0; j < outp; j += 4) {
+/* out rows (out x P) = W (outp x inp) . in rows (in_real x P) + b: 4 output rows at a time,
+   then the rows left over one by one (the output layer's single unit) */
+static void forward(int in_real, int inp, int out, const float *restrict W,
+                    const float *restrict b, const float *restrict in, float *restrict o) {
+    int j = 0;
+    for (; j + 4 <= out; j += 4) {
         vf acc[4][NV];
         for (int r = 0; r < 4; r++)
             for (int v = 0; v < NV; v++) acc[r][v] = (vf){} + b[j + r];
@@ -75,16 +95,26 @@ static void forward(int in_real, int inp, int outp, const float *restrict W,
                 acc[2][v] += w2 * x; acc[3][v] += w3 * x;
             }
         }
-        for (int r = 0; r < 4; r++) memcpy(out + (j + r) * P, acc[r], sizeof acc[r]);
+        for (int r = 0; r < 4; r++) memcpy(o + (j + r) * P, acc[r], sizeof acc[r]);
+    }
+    for (; j < out; j++) {
+        vf acc[NV];
+        for (int v = 0; v < NV; v++) acc[v] = (vf){} + b[j];
+        for (int k = 0; k < in_real; k++) {
+            const vf *a = (const vf *)(in + k * P);
+            const float w = W[j * inp + k];
+            for (int v = 0; v < NV; v++) acc[v] += w * a[v];
+        }
+        memcpy(o + j * P, acc, sizeof acc);
     }
 }
 
-/* below rows (inp x P) = W^T . D (outp x P), then times a(1 - a) of the input rows */
-static void backward_delta(int inp, int outp, const float *restrict W, const float *restrict D,
+/* below rows (inp x P) = W^T . D (out x P), the real rows of D only, then times a(1 - a) of the input rows */
+static void backward_delta(int inp, int out, const float *restrict W, const float *restrict D,
                            const float *restrict a, float *restrict below) {
     for (int k = 0; k < inp; k += 4) {
         vf acc[4][NV] = {};
-        for (int j = 0; j < outp; j++) {
+        for (int j = 0; j < out; j++) {
             const vf *d = (const vf *)(D + j * P);
             const float *w = W + j * inp + k;
             for (int v = 0; v < NV; v++) {
@@ -101,17 +131,19 @@ static void backward_delta(int inp, int outp, const float *restrict W, const flo
     }
 }
 
-/* lane-wise gradient sums: G[j][k] += D_j * a_k, Gb[j] += D_j, 4 x 4 pairs at a time */
-static void backward_grad(int inp, int outp, const float *restrict D, const float *restrict a,
-                          vf *restrict G, vf *restrict Gb) {
-    for (int j = 0; j < outp; j += 4) {
-        for (int r = 0; r < 4; r++) {
-            const vf *d = (const vf *)(D + (j + r) * P);
-            vf s = Gb[j + r];
-            for (int v = 0; v < NV; v++) s += d[v];
-            Gb[j + r] = s;
-        }
-        for (int k = 0; k < inp; k += 4) {
+/* lane-wise gradient sums over the real units: G[j][k] += D_j * a_k, Gb[j] += D_j; 4 x 4 pairs
+   at a time, the pairs at the edges (the output unit; the inputs past a multiple of 4) one by one */
+static void backward_grad(int in, int inp, int out, const float *restrict D,
+                          const float *restrict a, vf *restrict G, vf *restrict Gb) {
+    for (int j = 0; j < out; j++) {
+        const vf *d = (const vf *)(D + j * P);
+        vf s = Gb[j];
+        for (int v = 0; v < NV; v++) s += d[v];
+        Gb[j] = s;
+    }
+    const int out4 = out & ~3, in4 = in & ~3;
+    for (int j = 0; j < out4; j += 4) {
+        for (int k = 0; k < in4; k += 4) {
             vf g[4][4];
             for (int r = 0; r < 4; r++)
                 for (int c = 0; c < 4; c++) g[r][c] = G[(j + r) * inp + k + c];
@@ -127,6 +159,13 @@ static void backward_grad(int inp, int outp, const float *restrict D, const floa
                 for (int c = 0; c < 4; c++) G[(j + r) * inp + k + c] = g[r][c];
         }
     }
+    for (int j = 0; j < out; j++)
+        for (int k = j < out4 ? in4 : 0; k < in; k++) {
+            const vf *d = (const vf *)(D + j * P), *x = (const vf *)(a + k * P);
+            vf g = G[j * inp + k];
+            for (int v = 0; v < NV; v++) g += d[v] * x[v];
+            G[j * inp + k] = g;
+        }
 }
 
 static float hsum(vf x) {
@@ -152,90 +191,274 @@ static void rprop(int count, float *p, const float *g_in, float *prev, float *st
     }
 }
 
+/* ---- the fit, on one thread or several ---------------------------------------------------
+
+   Stage A of a block of patterns is its forward pass, its error and its back-propagated deltas;
+   stage B adds blocks, in order, to the sums of one "unit": a layer's lane-wise gradient sums,
+   or the squared error. On one thread B follows A block by block, in the first-level cache. On
+   T threads an epoch runs in chunks of K blocks: the threads take the blocks of chunk c's stage
+   A and the units of chunk c-1's stage B as they come free (A writes the other half of a double
+   buffer), then meet at a barrier. A unit is a whole layer, so that a thread reads each block's
+   rows of that layer once; the other thread's blocks come from its cache. Whichever thread
+   computes what, every sum adds the same terms in the same order: the fit is bit for bit the
+   one-thread fit at any thread count. */
+
+#define K 16                 /* blocks per chunk with more than one thread */
+
+typedef struct {
+    atomic_int count, gen;
+    int n;
+} Barrier;
+
+static inline void cpu_relax(void) {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#endif
+}
+
+/* every thread waits here until all n have arrived (spinning, then yielding the core) */
+static void barrier_wait(Barrier *b) {
+    int gen = atomic_load_explicit(&b->gen, memory_order_acquire);
+    if (atomic_fetch_add_explicit(&b->count, 1, memory_order_acq_rel) == b->n - 1) {
+        atomic_store_explicit(&b->count, 0, memory_order_relaxed);
+        atomic_fetch_add_explicit(&b->gen, 1, memory_order_release);
+        return;
+    }
+    for (long spins = 0; atomic_load_explicit(&b->gen, memory_order_acquire) == gen; spins++) {
+        if (spins < 2000) cpu_relax();
+        else sched_yield();
+    }
+}
+
+typedef struct {
+    int layers, threads, sigmoid_out, epochs, count, wpad, rows, nchunks, chunk, buf;
+    const int *dims;
+    int dp[MAXL + 1];
+    long woff[MAXL], roff[MAXL + 1], n, nblocks;
+    const float *xt, *y;
+    float *params, *history, *wp, *grad, *prev, *step, *act, *del, *err;
+    float scale, etaminus, etaplus, smin, smax;
+    vf *G;
+    double sse;
+    atomic_int *nextA, *nextB;   /* per chunk: the next block of stage A, the next unit of B */
+    atomic_int go;               /* 0 wait, 1 run, -1 exit (the helpers could not all start) */
+    Barrier barrier;
+} Fit;
+
+/* block b's place in the buffer: two halves of K blocks (one block on one thread) */
+static float *block_act(const Fit *f, long b) { return f->act + (b % f->buf) * f->rows * P; }
+static float *block_del(const Fit *f, long b) { return f->del + (b % f->buf) * f->rows * P; }
+static float *block_err(const Fit *f, long b) { return f->err + (b % f->buf) * P; }
+
+/* stage A of block b: inputs, forward pass, error (times 2^64, see above), deltas below it */
+static void stage_a(const Fit *f, long b) {
+    const int *dims = f->dims, L = f->layers;
+    const long start = b * P, n = f->n;
+    const int valid = (int)(n - start < P ? n - start : P);
+    float *act = block_act(f, b), *del = block_del(f, b), *err = block_err(f, b);
+    for (int k = 0; k < dims[0]; k++) {
+        float *dst = act + k * P;
+        memcpy(dst, f->xt + k * n + start, sizeof(float) * valid);
+        for (int i = valid; i < P; i++) dst[i] = 0.0f;
+    }
+    for (int l = 0; l < L; l++) {
+        const float *W = f->wp + f->woff[l];
+        float *out = act + f->roff[l + 1] * P;
+        forward(dims[l], f->dp[l], dims[l + 1], W, W + f->dp[l + 1] * f->dp[l], act + f->roff[l] * P, out);
+        if (l < L - 1 || f->sigmoid_out) sigmoid_rows(out, dims[l + 1] * P);
+    }
+    const float *o = act + f->roff[L] * P;   /* output unit 0 */
+    float *d = del + f->roff[L] * P;
+    for (int i = 0; i < P; i++) {
+        float e = i < valid ? o[i] - f->y[start + i] : 0.0f;
+        err[i] = e;
+        float dd = e * f->scale;
+        d[i] = f->sigmoid_out ? dd * o[i] * (1.0f - o[i]) : dd;
+    }
+    for (int l = L - 1; l > 0; l--) {
+        const float *W = f->wp + f->woff[l];
+        backward_delta(f->dp[l], dims[l + 1], W, del + f->roff[l + 1] * P, act + f->roff[l] * P,
+                       del + f->roff[l] * P);
+    }
+}
+
+/* stage B of unit u (layer u's gradient sums; u = layers: the squared error), blocks b0..b1-1 */
+static void stage_b(Fit *f, int u, long b0, long b1) {
+    if (u == f->layers) {                     /* pattern by pattern */
+        for (long b = b0; b < b1; b++) {
+            const float *err = block_err(f, b);
+            for (int i = 0; i < P; i++) f->sse += (double)err[i] * err[i];
+        }
+        return;
+    }
+    vf *G = f->G + f->woff[u], *Gb = G + f->dp[u + 1] * f->dp[u];
+    for (long b = b0; b < b1; b++)
+        backward_grad(f->dims[u], f->dp[u], f->dims[u + 1], block_del(f, b) + f->roff[u + 1] * P,
+                      block_act(f, b) + f->roff[u] * P, G, Gb);
+}
+
+static long chunk_end(const Fit *f, long c) {
+    long e = (c + 1) * f->chunk;
+    return e < f->nblocks ? e : f->nblocks;
+}
+
+/* real -> padded weights; zero sums and counters (one thread, between barriers) */
+static void epoch_begin(Fit *f) {
+    for (int l = 0, at = 0; l < f->layers; l++) {
+        const int in = f->dims[l], out = f->dims[l + 1], inp = f->dp[l];
+        float *W = f->wp + f->woff[l], *b = W + f->dp[l + 1] * inp;
+        for (int j = 0; j < out; j++) memcpy(W + j * inp, f->params + at + j * in, sizeof(float) * in);
+        memcpy(b, f->params + at + out * in, sizeof(float) * out);
+        at += out * in + out;
+    }
+    memset(f->G, 0, sizeof(vf) * f->wpad);
+    f->sse = 0.0;
+    for (int c = 0; c < f->nchunks; c++) {
+        atomic_store_explicit(&f->nextA[c], 0, memory_order_relaxed);
+        atomic_store_explicit(&f->nextB[c], 0, memory_order_relaxed);
+    }
+}
+
+/* padded lane sums -> real gradient, the loss, and Rprop's step */
+static void epoch_end(Fit *f, int e) {
+    for (int l = 0, at = 0; l < f->layers; l++) {
+        const int in = f->dims[l], out = f->dims[l + 1], inp = f->dp[l];
+        const vf *Gl = f->G + f->woff[l], *Gb = Gl + f->dp[l + 1] * inp;
+        for (int j = 0; j < out; j++)
+            for (int k = 0; k < in; k++) f->grad[at + j * in + k] = hsum(Gl[j * inp + k]);
+        for (int j = 0; j < out; j++) f->grad[at + out * in + j] = hsum(Gb[j]);
+        at += out * in + out;
+    }
+    f->history[e] = (float)(f->sse / f->n);
+    rprop(f->count, f->params, f->grad, f->prev, f->step, f->etaminus, f->etaplus, f->smin, f->smax);
+}
+
+static void run_one_thread(Fit *f) {
+    for (int e = 0; e < f->epochs; e++) {
+        epoch_begin(f);
+        for (long b = 0; b < f->nblocks; b++) {
+            stage_a(f, b);
+            for (int u = 0; u <= f->layers; u++) stage_b(f, u, b, b + 1);
+        }
+        epoch_end(f, e);
+    }
+}
+
+/* thread `me` of f->threads; thread 0 also begins and ends each epoch */
+static void run_threads(Fit *f, int me) {
+    for (int e = 0; e < f->epochs; e++) {
+        if (me == 0) epoch_begin(f);
+        barrier_wait(&f->barrier);
+        for (long c = 0; c <= f->nchunks; c++) {
+            if (c > 0) {                       /* B of chunk c-1 (all of its A is done) */
+                int u;
+                while ((u = atomic_fetch_add_explicit(&f->nextB[c - 1], 1, memory_order_relaxed)) <= f->layers)
+                    stage_b(f, u, (c - 1) * f->chunk, chunk_end(f, c - 1));
+            }
+            if (c < f->nchunks) {              /* A of chunk c, into the other buffer half */
+                int i;
+                const long b0 = c * f->chunk, nb = chunk_end(f, c) - b0;
+                while ((i = atomic_fetch_add_explicit(&f->nextA[c], 1, memory_order_relaxed)) < nb)
+                    stage_a(f, b0 + i);
+            }
+            barrier_wait(&f->barrier);
+        }
+        if (me == 0) epoch_end(f, e);
+    }
+    barrier_wait(&f->barrier);                 /* the last step is written before any returns */
+}
+
+typedef struct {
+    Fit *f;
+    int me;
+} Helper;
+
+static void *helper_main(void *arg) {
+    Helper *h = arg;
+    int go;
+    while ((go = atomic_load_explicit(&h->f->go, memory_order_acquire)) == 0) sched_yield();
+    if (go > 0) run_threads(h->f, h->me);
+    return NULL;
+}
+
 /* The whole fit: `epochs` epochs of full-batch Rprop on the mean squared error, from `params`
    (torch's order: per layer W (out x in, row-major) then b), updated in place. xt is the
-   inputs feature-major (dims[0] x n), y the n targets; history[e] is the loss before epoch e.
-   Returns 0, or 1 for bad sizes, 2 when out of memory. */
+   inputs feature-major (dims[0] x n), y the n targets; history[e] is the loss before epoch e;
+   `threads` threads share it (the same result at any count). Returns 0, or 1 for bad sizes,
+   2 when out of memory. */
 int nfq_fit(int layers, const int *dims, float *params, const float *xt, const float *y, long n,
             int epochs, int sigmoid_out, float lr, float etaminus, float etaplus, float smin,
-            float smax, float *history) {
-    if (layers < 1 || layers > MAXL || n < 1 || epochs < 0) return 1;
-    int dp[MAXL + 1], count = 0, wpad = 0, rows = 0;
-    long woff[MAXL], roff[MAXL + 1];
+            float smax, float *history, int threads) {
+    if (layers < 1 || layers > MAXL || n < 1 || epochs < 0 || threads < 1) return 1;
+    Fit *f = calloc(1, sizeof(Fit));
+    if (!f) return 2;
+    *f = (Fit){.layers = layers, .dims = dims, .params = params, .xt = xt, .y = y, .n = n,
+               .epochs = epochs, .sigmoid_out = sigmoid_out, .history = history,
+               .etaminus = etaminus, .etaplus = etaplus, .smin = smin, .smax = smax};
     for (int l = 0; l <= layers; l++) {
-        if (dims[l] < 1) return 1;
-        dp[l] = pad4(dims[l]);
-        roff[l] = rows;
-        rows += dp[l];
+        if (dims[l] < 1) { free(f); return 1; }
+        f->dp[l] = pad4(dims[l]);
+        f->roff[l] = f->rows;
+        f->rows += f->dp[l];
     }
     for (int l = 0; l < layers; l++) {
-        count += dims[l + 1] * dims[l] + dims[l + 1];
-        woff[l] = wpad;
-        wpad += dp[l + 1] * dp[l] + dp[l + 1];
+        f->count += dims[l + 1] * dims[l] + dims[l + 1];
+        f->woff[l] = f->wpad;
+        f->wpad += f->dp[l + 1] * f->dp[l] + f->dp[l + 1];
     }
-    float *wp = calloc(wpad, sizeof(float)), *grad = calloc(count, sizeof(float));
-    float *prev = calloc(count, sizeof(float)), *step = malloc(sizeof(float) * count);
-    float *act = aligned_alloc(64, sizeof(float) * rows * P);   /* a_l per block */
-    float *del = aligned_alloc(64, sizeof(float) * rows * P);   /* delta_l per block */
-    vf *G = aligned_alloc(64, sizeof(vf) * wpad);               /* lane-wise sums */
-    if (!wp || !grad || !prev || !step || !act || !del || !G) {
-        free(wp); free(grad); free(prev); free(step); free(act); free(del); free(G);
-        return 2;
+    f->nblocks = (n + P - 1) / P;
+    f->threads = threads > f->nblocks ? (int)f->nblocks : threads;
+    f->chunk = f->threads > 1 ? K : 1;
+    f->nchunks = (int)((f->nblocks + f->chunk - 1) / f->chunk);
+    f->buf = f->threads > 1 ? 2 * K : 1;
+    const long buf = f->buf;
+    f->wp = calloc(f->wpad, sizeof(float));
+    f->grad = calloc(f->count, sizeof(float));
+    f->prev = calloc(f->count, sizeof(float));
+    f->step = malloc(sizeof(float) * f->count);
+    f->act = aligned_alloc(64, sizeof(float) * buf * f->rows * P);   /* a_l per block */
+    f->del = aligned_alloc(64, sizeof(float) * buf * f->rows * P);   /* delta_l per block */
+    f->err = aligned_alloc(64, sizeof(float) * buf * P);
+    f->G = aligned_alloc(64, sizeof(vf) * f->wpad);                  /* lane-wise sums */
+    f->nextA = calloc(f->nchunks, sizeof(atomic_int));
+    f->nextB = calloc(f->nchunks, sizeof(atomic_int));
+    int status = 0;
+    if (!f->wp || !f->grad || !f->prev || !f->step || !f->act || !f->del || !f->err || !f->G ||
+        !f->nextA || !f->nextB) {
+        status = 2;
+        goto done;
     }
-    memset(act, 0, sizeof(float) * rows * P);
-    memset(del, 0, sizeof(float) * rows * P);
-    for (int i = 0; i < count; i++) step[i] = lr;
-    const float scale = ldexpf(2.0f / (float)n, 64); /* dE/d(output) times 2^64, see above */
-    for (int e = 0; e < epochs; e++) {
-        for (int l = 0, at = 0; l < layers; l++) {   /* real -> padded parameters */
-            const int in = dims[l], out = dims[l + 1], inp = dp[l];
-            float *W = wp + woff[l], *b = W + dp[l + 1] * inp;
-            for (int j = 0; j < out; j++) memcpy(W + j * inp, params + at + j * in, sizeof(float) * in);
-            memcpy(b, params + at + out * in, sizeof(float) * out);
-            at += out * in + out;
-        }
-        memset(G, 0, sizeof(vf) * wpad);
-        double sse = 0.0;
-        for (long start = 0; start < n; start += P) {
-            const int valid = (int)(n - start < P ? n - start : P);
-            for (int k = 0; k < dims[0]; k++) {
-                float *dst = act + k * P;
-                memcpy(dst, xt + k * n + start, sizeof(float) * valid);
-                for (int i = valid; i < P; i++) dst[i] = 0.0f;
-            }
-            for (int l = 0; l < layers; l++) {
-                const float *W = wp + woff[l];
-                float *out = act + roff[l + 1] * P;
-                forward(dims[l], dp[l], dp[l + 1], W, W + dp[l + 1] * dp[l], act + roff[l] * P, out);
-                if (l < layers - 1 || sigmoid_out) sigmoid_rows(out, dp[l + 1] * P);
-            }
-            const float *o = act + roff[layers] * P;   /* output unit 0 */
-            float *d = del + roff[layers] * P;
-            for (int i = 0; i < P; i++) {
-                float err = i < valid ? o[i] - y[start + i] : 0.0f;
-                sse += (double)err * err;
-                float dd = err * scale;
-                d[i] = sigmoid_out ? dd * o[i] * (1.0f - o[i]) : dd;
-            }
-            for (int l = layers - 1; l >= 0; l--) {
-                const float *W = wp + woff[l];
-                const float *D = del + roff[l + 1] * P;
-                vf *Gl = G + woff[l];
-                backward_grad(dp[l], dp[l + 1], D, act + roff[l] * P, Gl, Gl + dp[l + 1] * dp[l]);
-                if (l > 0) backward_delta(dp[l], dp[l + 1], W, D, act + roff[l] * P, del + roff[l] * P);
-            }
-        }
-        for (int l = 0, at = 0; l < layers; l++) {   /* padded lane sums -> real gradient */
-            const int in = dims[l], out = dims[l + 1], inp = dp[l];
-            const vf *Gl = G + woff[l], *Gb = Gl + dp[l + 1] * inp;
-            for (int j = 0; j < out; j++)
-                for (int k = 0; k < in; k++) grad[at + j * in + k] = hsum(Gl[j * inp + k]);
-            for (int j = 0; j < out; j++) grad[at + out * in + j] = hsum(Gb[j]);
-            at += out * in + out;
-        }
-        history[e] = (float)(sse / n);
-        rprop(count, params, grad, prev, step, etaminus, etaplus, smin, smax);
+    memset(f->act, 0, sizeof(float) * buf * f->rows * P);
+    memset(f->del, 0, sizeof(float) * buf * f->rows * P);
+    for (int i = 0; i < f->count; i++) f->step[i] = lr;
+    f->scale = ldexpf(2.0f / (float)n, 64); /* dE/d(output) times 2^64, see above */
+    if (f->threads == 1) {
+        run_one_thread(f);
+        goto done;
     }
-    free(wp); free(grad); free(prev); free(step); free(act); free(del); free(G);
-    return 0;
+    pthread_t tid[64];
+    Helper helpers[64];
+    int started = 0;
+    if (f->threads > 64) f->threads = 64;
+    f->barrier.n = f->threads;
+    for (int t = 1; t < f->threads; t++) {
+        helpers[t] = (Helper){f, t};
+        if (pthread_create(&tid[t], NULL, helper_main, &helpers[t]) != 0) break;
+        started = t;
+    }
+    if (started == f->threads - 1) {
+        atomic_store_explicit(&f->go, 1, memory_order_release);
+        run_threads(f, 0);
+    } else {                                   /* a helper did not start: one thread */
+        atomic_store_explicit(&f->go, -1, memory_order_release);
+    }
+    for (int t = 1; t <= started; t++) pthread_join(tid[t], NULL);
+    if (started != f->threads - 1) {
+        f->threads = 1;
+        run_one_thread(f);
+    }
+done:
+    free(f->wp); free(f->grad); free(f->prev); free(f->step); free(f->act); free(f->del);
+    free(f->err); free(f->G); free(f->nextA); free(f->nextB); free(f);
+    return status;
 }

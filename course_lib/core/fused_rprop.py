@@ -4,7 +4,10 @@ Why: the Q-MLP is skinny (9–20–20–1), so a fit written as torch operations
 separate pass over 10⁴ patterns with matrices 20 wide, at about a tenth of what the processor's
 large matrix products reach (``python -m course_lib bench --only peak``). ``fused_rprop.c``
 does forward pass, back-propagation and ``torch.optim.Rprop``'s step in one call, block by
-block of 64 patterns in cache (the same network, epochs, patterns and optimiser).
+block of 64 patterns in cache (the same network, epochs, patterns and optimiser), on as many
+threads as this process has cores (:func:`course_lib.core.parallel.default_workers`: one in a
+seed sweep's task). Every thread count gives the same bits, so the count is no part of a
+result.
 
 The library is compiled once per machine into ``COURSE_LIB_CACHE`` (default
 ``~/.cache/course_lib``) with ``$CC`` (default ``cc``); where no compiler works,
@@ -27,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from course_lib.core import parallel
+
 SOURCE = Path(__file__).with_name("fused_rprop.c")
 # tried in order; the first that compiles is kept (-mprefer-vector-width: x86 compilers only).
 # No -ffast-math: the kernel's vectors are written out, and the exponential's range reduction
@@ -36,7 +41,7 @@ FLAGS = (
     ["-O3", "-march=native"],
     ["-O3"],
 )
-BUILD = "compile, then link without the flags"  # part of the cache key
+BUILD = "compile, then link without the flags; -pthread"  # part of the cache key
 _F = ctypes.POINTER(ctypes.c_float)
 
 
@@ -73,8 +78,8 @@ def _build(compiler: str) -> Path | None:
             # set flush-to-zero for the whole process (crtfastmath) and change torch's numbers,
             # so no flag reaches the link
             steps = (
-                [compiler, *flags, "-fPIC", "-c", str(SOURCE), "-o", str(obj)],
-                [compiler, "-shared", str(obj), "-o", str(out), "-lm"],
+                [compiler, *flags, "-pthread", "-fPIC", "-c", str(SOURCE), "-o", str(obj)],
+                [compiler, "-shared", "-pthread", str(obj), "-o", str(out), "-lm"],
             )
             if all(_run(cmd) for cmd in steps):
                 os.replace(out, target)  # atomic: parallel builders agree on one file
@@ -112,6 +117,7 @@ def library() -> ctypes.CDLL | None:
         ctypes.c_int,
         *[ctypes.c_float] * 5,
         _F,
+        ctypes.c_int,
     ]
     lib.nfq_fit.restype = ctypes.c_int
     return lib
@@ -128,11 +134,16 @@ def fit(
     lr: float,
     etas: tuple[float, float],
     step_sizes: tuple[float, float],
+    threads: int | None = None,
 ) -> np.ndarray:
     """Rprop on the mean squared error of the MLP ``sizes`` (sigmoid hidden units, a sigmoid
     or linear output) from ``params`` (float32, torch's order: per layer weight then bias),
-    updated in place; ``x`` is (patterns × sizes[0]), ``y`` (patterns,). Returns the loss
-    before each epoch (float32)."""
+    updated in place; ``x`` is (patterns × sizes[0]), ``y`` (patterns,), on ``threads`` threads
+    (None: :func:`~course_lib.core.parallel.default_workers`). Returns the loss before each
+    epoch (float32)."""
+    threads = parallel.default_workers() if threads is None else threads
+    if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
+        raise ValueError(f"threads must be a whole number ≥ 1, got {threads!r}")
     if params.dtype != np.float32 or not params.flags.c_contiguous:
         raise ValueError("params must be a contiguous float32 vector (it is updated in place)")
     count = sum(a * b + b for a, b in zip(sizes[:-1], sizes[1:], strict=False))
@@ -157,6 +168,7 @@ def fit(
         *etas,
         *step_sizes,
         history.ctypes.data_as(_F),
+        threads,
     )
     if status:
         raise RuntimeError(f"fused_rprop.nfq_fit failed (status {status}: 1 bad sizes, 2 memory)")

@@ -126,12 +126,15 @@ class QFunction(GreedyQ):
         with torch.no_grad():
             return self.model(self.inputs(states, actions)).numpy()[:, 0].astype(np.float64)
 
-    def fit(self, x: torch.Tensor, y: torch.Tensor, config: RpropConfig) -> np.ndarray:
+    def fit(
+        self, x: torch.Tensor, y: torch.Tensor, config: RpropConfig, threads: int | None = None
+    ) -> np.ndarray:
         """Full-batch Rprop (``torch.optim.Rprop``) on the mean squared error; returns the loss
         before each epoch.
 
         The fused C kernel of :mod:`course_lib.core.fused_rprop` runs the whole fit where a C
-        compiler is available (about 3× faster on 10⁴ patterns); else :meth:`_fit_torch`.
+        compiler is available (about 3× faster on 10⁴ patterns, on ``threads`` threads: None is
+        the process's share of the cores; the same bits at any count); else :meth:`_fit_torch`.
         ``tests/test_nfq.py`` checks both against autograd and ``torch.optim.Rprop``.
         """
         lib = fused_rprop.library()
@@ -152,6 +155,7 @@ class QFunction(GreedyQ):
             config.lr,
             config.etas,
             config.step_sizes,
+            threads,
         )
         with torch.no_grad():
             torch.nn.utils.vector_to_parameters(torch.from_numpy(flat), params)

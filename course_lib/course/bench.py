@@ -77,13 +77,13 @@ def sgemm_gflops(
 
 def nfq_fit_peak(patterns: int = 14_000, repeat: int = 3) -> dict[str, float]:
     """One NFQ fit (``QFunction.fit``: the 9–20–20–1 net, 300 Rprop epochs on ``patterns``
-    patterns) against a large matrix product, at 1 and 2 torch threads; fits and products
-    alternate so that their ratio holds on a busy machine. At 1 thread both count the thread's
-    CPU time (``time.thread_time``), so other processes on a shared machine do not count; at
-    2 threads, wall time.
+    patterns) against a large matrix product, at 1 and 2 threads (the fit's and torch's); fits
+    and products alternate so that their ratio holds on a busy machine. At 1 thread both count
+    the thread's CPU time (``time.thread_time``), so other processes on a shared machine do not
+    count; at 2 threads, wall time.
 
     ``nfq_fit_fraction_of_peak`` = the fit's GFLOP/s over ``sgemm_gflops`` at the same threads.
-    ``nfq_fit_fused`` says whether the fit ran the fused kernel (it is single-threaded);
+    ``nfq_fit_fused`` says whether the fit ran the fused kernel;
     ``nfq_fit_ms_14k_torch`` times the same fit as torch operations, in the same run.
     """
     from course_lib.core import fused_rprop, q_mlp
@@ -99,7 +99,7 @@ def nfq_fit_peak(patterns: int = 14_000, repeat: int = 3) -> dict[str, float]:
 
     def fit() -> None:
         q.model.load_state_dict(initial)
-        q.fit(x, y, config)
+        q.fit(x, y, config, threads=torch.get_num_threads())
 
     def fit_torch() -> None:
         q.model.load_state_dict(initial)
