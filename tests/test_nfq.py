@@ -364,16 +364,16 @@ def test_hand_written_backprop_matches_autograd_rprop(
 @pytest.mark.parametrize(
     "output, hidden, patterns",
     [
-        ("sigmoid", (20, 20), 34),  # one block, short: more threads than blocks
-        ("sigmoid", (20, 20), 66),
-        ("sigmoid", (20, 20), 2050),  # two chunks of 16 blocks on 2 threads, the last one short
-        (None, (5, 4), 3000),
-        ("sigmoid", (7, 9), 1500),
+        ("sigmoid", (20, 20), 34),  # one short block: one thread
+        ("sigmoid", (20, 20), 4100),  # 2 threads at most (2 chunks of 16 blocks each), 1 short
+        ("sigmoid", (20, 20), 13002),
+        (None, (5, 4), 6200),
+        ("sigmoid", (7, 9), 8000),
     ],
 )
 def test_the_fused_fit_has_the_same_bits_at_every_thread_count(output, hidden, patterns):
     """Threads share the blocks of patterns, but every gradient sum adds its terms in the
-    one-thread order: weights and losses agree bit for bit at 1, 2, 3 and 8 threads. Each
+    one-thread order: weights and losses agree bit for bit, asked for 1, 2, 3 or 8 threads. Each
     input comes twice, with targets on either side of the network's output, so the first
     gradient is rounding noise, whose signs (all that Rprop uses) change with the order of any
     sum; the check fails when B runs a chunk's blocks backwards."""
