@@ -36,7 +36,11 @@ def _sweep(args: argparse.Namespace) -> int:
         print(exc, file=sys.stderr)
         return 2
     out = paths.reports(args.out) / f"sweep-{args.target}"
-    agg = sweep.sweep(args.target, seeds, out, address=args.address)
+    try:
+        agg = sweep.sweep(args.target, seeds, out, address=args.address, ray_cpus=args.ray_cpus)
+    except ValueError as exc:
+        print(exc, file=sys.stderr)
+        return 2
     if args.update_artifacts:
         print(f"   wrote {sweep.update_summary(agg)}", file=sys.stderr)
     if args.json:
@@ -144,6 +148,12 @@ def main(argv: list[str] | None = None) -> int:
         " (with --update-artifacts the summary goes to course_lib/data/sweep_summary.json)",
     )
     p.add_argument("--address", help="with --seeds: join this Ray cluster instead of a local one")
+    p.add_argument(
+        "--ray-cpus",
+        type=int,
+        help="with --seeds: the local Ray's CPU count, i.e. how many seeds run at once (default:"
+        " the machine's cores; more than the cores shares them between all the seeds)",
+    )
     p.add_argument("--json", action="store_true", help="print the headline figures as JSON")
     p.add_argument("--out", help="folder of the report (default: ./reports)")
     p.add_argument(

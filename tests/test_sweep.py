@@ -7,6 +7,7 @@ from math import comb
 import numpy as np
 import pytest
 
+from course_lib import cli
 from course_lib.reproduce import sweep
 from course_lib.reproduce.headlines import HEADLINES, Headline
 from course_lib.wh import protocol
@@ -86,10 +87,23 @@ def test_report_and_summary_files(tmp_path):
     assert "| mean image error after 50 steps (px) | 0.37 | 0.27 |" in page.read_text()
     assert (tmp_path / "figures" / "sweep_wh_wh.png").exists()
     path = sweep.update_summary(agg, tmp_path / "committed.json")
-    sweep.update_summary(sweep.aggregate("mapping", [], None), path)  # other sections are kept
+    assert (
+        sweep.load_summary(path)["wh"]["command"] == "python -m course_lib reproduce wh --seeds 0,1"
+    )
+    sweep.update_summary(sweep.aggregate("mapping", [], None, ray_cpus=5), path)  # wh is kept
     assert set(sweep.load_summary(path)) == {"wh", "mapping"}
+    assert sweep.load_summary(path)["mapping"]["command"].endswith(" --ray-cpus 5")
     with pytest.raises(FileNotFoundError, match="--seeds"):
         sweep.load_summary(tmp_path / "none.json")
+
+
+def test_ray_cpus_is_checked_before_ray_starts(tmp_path, capsys):
+    with pytest.raises(ValueError, match="ray_cpus must be a whole number ≥ 1, got 0"):
+        sweep.sweep("wh", [0], tmp_path, ray_cpus=0)
+    with pytest.raises(ValueError, match="ray_cpus is for a local Ray"):
+        sweep.sweep("wh", [0], tmp_path, address="127.0.0.1:6379", ray_cpus=2)
+    code = cli.main(["reproduce", "wh", "--seeds", "0", "--ray-cpus", "0", "--out", str(tmp_path)])
+    assert code == 2 and "ray_cpus must be a whole number ≥ 1" in capsys.readouterr().err
 
 
 def test_a_seed_that_raises_is_returned_with_its_error(tmp_path):

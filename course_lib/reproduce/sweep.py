@@ -117,8 +117,9 @@ def run_seed(
 # ---------------------------------------------------------------- on Ray
 
 
-def _init_ray(address: str | None) -> bool:
-    """Join ``address`` or start a local Ray on 127.0.0.1; True if this call started it."""
+def _init_ray(address: str | None, cpus: int | None = None) -> bool:
+    """Join ``address`` or start a local Ray on 127.0.0.1 with ``cpus`` CPUs (None: the
+    machine's cores); True if this call started it."""
     os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     import ray
 
@@ -127,15 +128,21 @@ def _init_ray(address: str | None) -> bool:
     if address:
         ray.init(address=address, log_to_driver=False)
     else:
-        ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
+        ray.init(num_cpus=cpus or os.cpu_count(), include_dashboard=False, log_to_driver=False)
     return True
 
 
 def _run_seeds(
-    target: str, seeds: Sequence[int], out: Path, address: str | None, options, progress: bool
+    target: str,
+    seeds: Sequence[int],
+    out: Path,
+    address: str | None,
+    options,
+    progress: bool,
+    ray_cpus: int | None = None,
 ) -> list[SeedResult]:
     """One Ray task per seed (torch threads split between them); results in seed order."""
-    started = _init_ray(address)
+    started = _init_ray(address, ray_cpus)
     import ray
 
     try:
@@ -198,8 +205,14 @@ def summarise(values: Mapping[Any, float | None]) -> dict:
     }
 
 
-def aggregate(target: str, results: Sequence[SeedResult], wall_s: float | None = None) -> dict:
-    """Every headline figure of every section of ``target`` over the seeds."""
+def aggregate(
+    target: str,
+    results: Sequence[SeedResult],
+    wall_s: float | None = None,
+    ray_cpus: int | None = None,
+) -> dict:
+    """Every headline figure of every section of ``target`` over the seeds; ``ray_cpus``: the
+    local Ray's CPU count, where the sweep chose one."""
     from course_lib import reproduce
 
     ok = [r for r in results if r.ok]
@@ -220,6 +233,7 @@ def aggregate(target: str, results: Sequence[SeedResult], wall_s: float | None =
         "seeds": [r.seed for r in results],
         "failed": [r.seed for r in results if not r.ok],
         "wall_s": None if wall_s is None else round(wall_s, 1),
+        "ray_cpus": ray_cpus,
         "processor": processor(),
         "sections": sections,
     }
@@ -306,18 +320,27 @@ def sweep(
     address: str | None = None,
     options: Mapping[str, Mapping[str, Any]] | None = None,
     progress: bool = True,
+    ray_cpus: int | None = None,
 ) -> dict:
     """Run a sweep (one Ray task per seed, in ``out/seed-K``), aggregate and report it; returns
     the aggregate. ``address``: a Ray cluster (default: a local Ray on 127.0.0.1);
-    ``options[section]``: keyword arguments of that section's ``run``."""
+    ``options[section]``: keyword arguments of that section's ``run``; ``ray_cpus``: the local
+    Ray's CPU count (default: the machine's cores), i.e. how many seeds run at once. More than
+    the cores runs more seeds at once, each on a share of them: 5 seeds on 2 cores then end
+    together instead of the fifth running alone after the first four."""
     from course_lib import reproduce
 
     reproduce.resolve(target)
     if not seeds:
         raise ValueError("seeds: at least one seed is needed")
+    if ray_cpus is not None:
+        if not isinstance(ray_cpus, int) or isinstance(ray_cpus, bool) or ray_cpus < 1:
+            raise ValueError(f"ray_cpus must be a whole number ≥ 1, got {ray_cpus!r}")
+        if address:
+            raise ValueError("ray_cpus is for a local Ray: a cluster (address) has its own CPUs")
     t0 = time.perf_counter()
-    results = _run_seeds(target, seeds, Path(out).resolve(), address, options, progress)
-    agg = aggregate(target, results, time.perf_counter() - t0)
+    results = _run_seeds(target, seeds, Path(out).resolve(), address, options, progress, ray_cpus)
+    agg = aggregate(target, results, time.perf_counter() - t0, ray_cpus)
     path = write_report(agg, out)
     if progress:
         LOG.info(f"   wrote {path}")
@@ -336,7 +359,8 @@ def update_summary(aggregate_: dict, path: Path = SUMMARY) -> Path:
             "processor": aggregate_["processor"],
             "wall_s": aggregate_["wall_s"],
             "command": f"python -m course_lib reproduce {aggregate_['target']} --seeds "
-            + ",".join(map(str, aggregate_["seeds"])),
+            + ",".join(map(str, aggregate_["seeds"]))
+            + (f" --ray-cpus {aggregate_['ray_cpus']}" if aggregate_.get("ray_cpus") else ""),
         }
     path.write_text(json.dumps(dict(sorted(old.items())), indent=1) + "\n")
     return path
