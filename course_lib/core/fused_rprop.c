@@ -207,7 +207,7 @@ static void rprop(int count, float *p, const float *g_in, float *prev, float *st
    two (the chunk buffers live in the second-level cache, and half of each chunk's blocks come
    from the other core's); two such fits at once on the 2 cores take 0.29 s each. */
 
-#define K 16                 /* blocks per chunk with more than one thread */
+#define K 16                 /* blocks per chunk with more than one thread (a power of two) */
 #define SPIN_MAX_NS 200000L  /* the longest spin at a barrier, and the shortest */
 #define SPIN_MIN_NS 2000L
 
@@ -273,10 +273,11 @@ typedef struct {
     Barrier barrier;
 } Fit;
 
-/* block b's place in the buffer: two halves of K blocks (one block on one thread) */
-static float *block_act(const Fit *f, long b) { return f->act + (b % f->buf) * f->rows * P; }
-static float *block_del(const Fit *f, long b) { return f->del + (b % f->buf) * f->rows * P; }
-static float *block_err(const Fit *f, long b) { return f->err + (b % f->buf) * P; }
+/* block b's place in the buffer: two halves of K blocks (one block on one thread); buf is a
+   power of two */
+static float *block_act(const Fit *f, long b) { return f->act + (b & (f->buf - 1)) * f->rows * P; }
+static float *block_del(const Fit *f, long b) { return f->del + (b & (f->buf - 1)) * f->rows * P; }
+static float *block_err(const Fit *f, long b) { return f->err + (b & (f->buf - 1)) * P; }
 
 /* stage A of block b: inputs, forward pass, error (times 2^64, see above), deltas below it */
 static void stage_a(const Fit *f, long b) {
@@ -366,7 +367,7 @@ static void run_one_thread(Fit *f) {
         epoch_begin(f);
         for (long b = 0; b < f->nblocks; b++) {
             stage_a(f, b);
-            for (int u = 0; u <= f->layers; u++) stage_b(f, u, b, b + 1);
+            for (int u = f->layers; u >= 0; u--) stage_b(f, u, b, b + 1);  /* the top layer first */
         }
         epoch_end(f, e);
     }
