@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 from hypothesis import given
 from hypothesis import strategies as st
 
-from course_lib.core import fused_rprop, nfq, q_mlp, saved_policies
+from course_lib.core import fused_rprop, nfq, parallel, q_mlp, saved_policies
 from course_lib.core.nets import RpropConfig
 from course_lib.lr.toy_reach import Reach1DConfig, Reach1DEnv
 
@@ -371,7 +371,9 @@ def test_hand_written_backprop_matches_autograd_rprop(
         ("sigmoid", (7, 9), 8000),
     ],
 )
-def test_the_fused_fit_has_the_same_bits_at_every_thread_count(output, hidden, patterns):
+def test_the_fused_fit_has_the_same_bits_at_every_thread_count(
+    output, hidden, patterns, monkeypatch
+):
     """Threads share the blocks of patterns, but every gradient sum adds its terms in the
     one-thread order: weights and losses agree bit for bit, asked for 1, 2, 3 or 8 threads. Each
     input comes twice, with targets on either side of the network's output, so the first
@@ -399,6 +401,13 @@ def test_the_fused_fit_has_the_same_bits_at_every_thread_count(output, hidden, p
         runs.append(params.tobytes() + history.tobytes())
     assert not np.array_equal(params, start)
     assert runs[1:] == runs[:1] * 3
+    torch.set_num_threads(3)
+    try:
+        assert fused_rprop.default_threads() == min(3, parallel.default_workers())
+        monkeypatch.setenv(parallel.ENV, "1")
+        assert fused_rprop.default_threads() == 1
+    finally:
+        torch.set_num_threads(1)
     with pytest.raises(ValueError, match="threads must be a whole number ≥ 1, got 0"):
         fused_rprop.fit(lib, sizes, params, x, y, 1, True, 0.1, (0.5, 1.2), (1e-6, 50.0), 0)
 

@@ -4,10 +4,10 @@ Why: the Q-MLP is skinny (9–20–20–1), so a fit written as torch operations
 separate pass over 10⁴ patterns with matrices 20 wide, at about a tenth of what the processor's
 large matrix products reach (``python -m course_lib bench --only peak``). ``fused_rprop.c``
 does forward pass, back-propagation and ``torch.optim.Rprop``'s step in one call, block by
-block of 64 patterns in cache (the same network, epochs, patterns and optimiser), on as many
-threads as this process has cores (:func:`course_lib.core.parallel.default_workers`: one in a
-seed sweep's task). Every thread count gives the same bits, so the count is no part of a
-result.
+block of 64 patterns in cache (the same network, epochs, patterns and optimiser), on torch's
+thread count capped at this process's share of the cores
+(:func:`course_lib.core.parallel.default_workers`: one in a seed sweep's task). Every thread
+count gives the same bits, so the count is no part of a result.
 
 The library is compiled once per machine into ``COURSE_LIB_CACHE`` (default
 ``~/.cache/course_lib``) with ``$CC`` (default ``cc``); where no compiler works,
@@ -123,6 +123,14 @@ def library() -> ctypes.CDLL | None:
     return lib
 
 
+def default_threads() -> int:
+    """torch's intra-op thread count, at most :func:`~course_lib.core.parallel.default_workers`
+    (a sweep's task sets the latter to its share of the cores)."""
+    import torch
+
+    return max(1, min(torch.get_num_threads(), parallel.default_workers()))
+
+
 def fit(
     lib: ctypes.CDLL,
     sizes: Sequence[int],
@@ -139,9 +147,8 @@ def fit(
     """Rprop on the mean squared error of the MLP ``sizes`` (sigmoid hidden units, a sigmoid
     or linear output) from ``params`` (float32, torch's order: per layer weight then bias),
     updated in place; ``x`` is (patterns × sizes[0]), ``y`` (patterns,), on ``threads`` threads
-    (None: :func:`~course_lib.core.parallel.default_workers`). Returns the loss before each
-    epoch (float32)."""
-    threads = parallel.default_workers() if threads is None else threads
+    (None: :func:`default_threads`). Returns the loss before each epoch (float32)."""
+    threads = default_threads() if threads is None else threads
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
         raise ValueError(f"threads must be a whole number ≥ 1, got {threads!r}")
     if params.dtype != np.float32 or not params.flags.c_contiguous:

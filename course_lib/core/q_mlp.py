@@ -134,7 +134,7 @@ class QFunction(GreedyQ):
 
         The fused C kernel of :mod:`course_lib.core.fused_rprop` runs the whole fit where a C
         compiler is available (about 3× faster on 10⁴ patterns, on ``threads`` threads: None is
-        the process's share of the cores; the same bits at any count); else :meth:`_fit_torch`.
+        ``fused_rprop.default_threads()``; the same bits at any count); else :meth:`_fit_torch`.
         ``tests/test_nfq.py`` checks both against autograd and ``torch.optim.Rprop``.
         """
         lib = fused_rprop.library()
