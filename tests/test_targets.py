@@ -30,6 +30,7 @@ def test_verdicts_count_seeds_that_miss_a_bound_have_no_value_or_failed():
         "combined_success_rate": {0: 0.99, 1: 0.95, 2: 0.94},  # seed 3 failed: no value
         "pursuit_success_rate_r10cm": {0: 0.9, 1: 0.85, 2: 1.0},
         "robust_max_camera_error_deg": {0: 4.0, 1: None, 2: 3.5},  # None: no size reached 95 %
+        "robust_max_camera_error_deg_activation": {0: 4.0, 1: 3.0, 2: 3.5},
         "lrc_fraction_below_0_9": {0: 1.0, 1: 1.0, 2: 1.0},
     }
     v = targets.verdicts("lr-combined", {"lr-combined": _summary(combined, failed=[3])})

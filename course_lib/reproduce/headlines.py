@@ -114,6 +114,14 @@ HEADLINES: dict[str, tuple[Headline, ...]] = {
         Headline("combined_mean_time_s", "combined mean time per grasp (s)", 4.06),
         Headline("pursuit_success_rate_r10cm", "pursuit success at r = 10 cm"),
         Headline("robust_max_camera_error_deg", "largest camera error with ≥ 95 % success", 3.5),
+        Headline(
+            "robust_max_camera_error_deg_activation",
+            "largest camera error with ≥ 95 % SRC activation",
+            3.5,
+        ),
+        Headline(
+            "combined_success_rate_immediate_handover", "combined success, LR's immediate hand-over"
+        ),
     ),
     "lr-probes": (
         Headline(

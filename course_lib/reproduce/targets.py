@@ -57,6 +57,12 @@ TARGETS: dict[str, tuple[Target, ...]] = {
         Target(
             "robust_max_camera_error_deg", ">=", 3.5, "largest camera error, ≥ 95 % success (°)"
         ),
+        Target(
+            "robust_max_camera_error_deg_activation",
+            ">=",
+            3.5,
+            "largest camera error, ≥ 95 % SRC activation (°)",
+        ),
         Target("lrc_fraction_below_0_9", ">=", 1.0, "LRC: grid positions below 0.9"),
     ),
 }
