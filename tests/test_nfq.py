@@ -371,9 +371,7 @@ def test_hand_written_backprop_matches_autograd_rprop(
         ("sigmoid", (7, 9), 8000),
     ],
 )
-def test_the_fused_fit_has_the_same_bits_at_every_thread_count(
-    output, hidden, patterns, monkeypatch
-):
+def test_the_fused_fit_has_the_same_bits_at_every_thread_count(output, hidden, patterns):
     """Threads share the blocks of patterns, but every gradient sum adds its terms in the
     one-thread order: weights and losses agree bit for bit, asked for 1, 2, 3 or 8 threads. Each
     input comes twice, with targets on either side of the network's output, so the first
@@ -401,6 +399,11 @@ def test_the_fused_fit_has_the_same_bits_at_every_thread_count(
         runs.append(params.tobytes() + history.tobytes())
     assert not np.array_equal(params, start)
     assert runs[1:] == runs[:1] * 3
+    with pytest.raises(ValueError, match="threads must be a whole number ≥ 1, got 0"):
+        fused_rprop.fit(lib, sizes, params, x, y, 1, True, 0.1, (0.5, 1.2), (1e-6, 50.0), 0)
+
+
+def test_the_fused_fit_takes_torchs_threads_capped_at_the_process_share(monkeypatch):
     torch.set_num_threads(3)
     try:
         assert fused_rprop.default_threads() == min(3, parallel.default_workers())
@@ -408,8 +411,6 @@ def test_the_fused_fit_has_the_same_bits_at_every_thread_count(
         assert fused_rprop.default_threads() == 1
     finally:
         torch.set_num_threads(1)
-    with pytest.raises(ValueError, match="threads must be a whole number ≥ 1, got 0"):
-        fused_rprop.fit(lib, sizes, params, x, y, 1, True, 0.1, (0.5, 1.2), (1e-6, 50.0), 0)
 
 
 def test_the_fused_kernel_leaves_the_process_subnormal_floats():

@@ -110,7 +110,8 @@ static void forward(int in_real, int inp, int out, const float *restrict W,
     }
 }
 
-/* below rows (inp x P) = W^T . D (out x P), the real rows of D only, then times a(1 - a) of the input rows */
+/* below rows (inp x P) = W^T . D (out x P), the real rows of D only, then times a(1 - a)
+   of the input rows */
 static void backward_delta(int inp, int out, const float *restrict W, const float *restrict D,
                            const float *restrict a, float *restrict below) {
     for (int k = 0; k < inp; k += 4) {
