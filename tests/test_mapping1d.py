@@ -154,6 +154,22 @@ def test_bad_input_raises(make, match):
         make()
 
 
+@pytest.mark.parametrize(
+    "world, start, past",
+    [(PAN, np.array([-0.5]), "behind the camera"), (PLANE, np.array([0.0, -0.09]), "bar's depth")],
+)
+def test_a_run_that_overshoots_out_of_view_ends_as_a_sensor_fault(world, start, past):
+    """ρ = 3 on the exact mapping overshoots by 2x a step: the camera leaves the view within a
+    few steps. That is the run's failure (what a bisection on ρ must see), not an exception;
+    the same pose given to sense by hand stays a ValueError."""
+    run = servo.recursive_motion(
+        world.exact_mapping, world.sensor(), start, step=servo.StepRule(rho=3.0), max_steps=50
+    )
+    assert not run.converged and run.reason.startswith("sensor fault") and past in run.reason
+    with pytest.raises(ValueError, match=past):
+        world.sense(run.positions[-1])
+
+
 def test_learned_mapping_rejects_wrong_widths(learned):
     f, _, _ = learned
     with pytest.raises(ValueError, match="1 entries"):

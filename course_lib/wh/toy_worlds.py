@@ -25,6 +25,7 @@ import torch
 from torch import nn
 
 from course_lib.core import nets, validate
+from course_lib.core.servo import SensorFault
 
 
 def _positive(obj: object, *names: str) -> None:
@@ -40,6 +41,12 @@ def _noise(shape: tuple[int, ...], std: float, rng: np.random.Generator | None) 
 
 def _finite(x: np.ndarray | float, name: str) -> np.ndarray:
     return validate.array(x, name)
+
+
+class OutOfView(SensorFault, ValueError):
+    """The target is behind the camera or past the bar: a pose that gives no reading. A
+    ValueError for a position given by hand; a :class:`~course_lib.core.servo.SensorFault` that
+    ends a servo run which moved there (a run diverging at a large gain ρ) as a failure."""
 
 
 @dataclass(frozen=True)
@@ -81,7 +88,7 @@ class PanCamera:
         """s = F·tan(β − x) (+ noise when ``rng`` is given and ``noise`` > 0)."""
         x = _finite(x, "position")
         if np.any(np.abs(self.bearing - x) >= math.pi / 2):
-            raise ValueError("position turns the blob behind the camera (|β − x| ≥ π/2)")
+            raise OutOfView("position turns the blob behind the camera (|β − x| ≥ π/2)")
         return self.focal * np.tan(self.bearing - x) + _noise(x.shape, self.noise, rng)
 
     def sensor(self, rng: np.random.Generator | None = None):
@@ -157,7 +164,7 @@ class PlanarCamera:
             raise ValueError(f"position must have 2 entries (x, z), got shape {p.shape}")
         depth = self.target_z - p[..., 1]
         if np.any(depth <= 0):
-            raise ValueError("position is at or beyond the bar's depth (z ≥ target_z)")
+            raise OutOfView("position is at or beyond the bar's depth (z ≥ target_z)")
         u = self.focal * (self.target_x - p[..., 0]) / depth
         w = self.focal * self.width / depth
         return np.stack([u, w], axis=-1) + _noise(p.shape, self.noise, rng)
