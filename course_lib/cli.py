@@ -17,6 +17,8 @@ def _reproduce(args: argparse.Namespace) -> int:
         return 2
     if args.seeds is not None:
         return _sweep(args)
+    if len(reproduce.resolve(args.target)) > 1:
+        return _sections(args)
     results = reproduce.run(
         args.target, seed=args.seed, root=args.out, update_artifacts=args.update_artifacts
     )
@@ -25,8 +27,33 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sections(args: argparse.Namespace) -> int:
+    """``reproduce all`` at one seed: its sections side by side on a local Ray (sweep's tasks)."""
+    from course_lib import reproduce
+    from course_lib.core import paths
+    from course_lib.reproduce import sweep
+
+    try:
+        sweep.check_ray_cpus(args.ray_cpus)
+    except ValueError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    root = paths.reports(args.out).resolve()
+    results = sweep.run_sections(
+        args.target, [args.seed], lambda _: root, ray_cpus=args.ray_cpus,
+        update_artifacts=args.update_artifacts,
+    )  # fmt: skip
+    for r in results:
+        if not r.ok:
+            print(f"{r.section} failed (log: {root / f'log-{r.section}.txt'}):\n{r.error}",
+                  file=sys.stderr)  # fmt: skip
+    if args.json:
+        print(reproduce.dumps({r.section: r.figures for r in results if r.ok}))
+    return 0 if all(r.ok for r in results) else 1
+
+
 def _sweep(args: argparse.Namespace) -> int:
-    """``reproduce TARGET --seeds 0-4``: one Ray task per seed, then the aggregate."""
+    """``reproduce TARGET --seeds 0-4``: one Ray task per section and seed, then the aggregate."""
     from course_lib.core import paths
     from course_lib.reproduce import sweep
 
@@ -151,8 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--ray-cpus",
         type=int,
-        help="with --seeds: the local Ray's CPU count, i.e. how many seeds run at once (default:"
-        " the machine's cores; more than the cores shares them between all the seeds)",
+        help="the local Ray's CPU count for a run of several sections or seeds, i.e. how many"
+        " sections run at once (default: the machine's cores)",
     )
     p.add_argument("--json", action="store_true", help="print the headline figures as JSON")
     p.add_argument("--out", help="folder of the report (default: ./reports)")

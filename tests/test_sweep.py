@@ -7,7 +7,7 @@ from math import comb
 import numpy as np
 import pytest
 
-from course_lib import cli
+from course_lib import cli, reproduce
 from course_lib.reproduce import sweep
 from course_lib.reproduce.headlines import HEADLINES, Headline
 from course_lib.wh import protocol
@@ -52,10 +52,8 @@ def test_bootstrap_interval_of_the_median_matches_its_exact_distribution():
 
 
 def _result(seed, image=None, converged=None, error=None):
-    figures = (
-        None if error else {"wh": {"image_error_px_mean": image, "converged_fraction": converged}}
-    )
-    return sweep.SeedResult(seed, f"seed-{seed}", 10.0 + seed, figures=figures, error=error)
+    figures = None if error else {"image_error_px_mean": image, "converged_fraction": converged}
+    return sweep.SectionResult("wh", seed, f"seed-{seed}", 10.0 + seed, figures, error)
 
 
 def test_aggregate_of_hand_made_seeds_reports_the_failed_one():
@@ -106,10 +104,28 @@ def test_ray_cpus_is_checked_before_ray_starts(tmp_path, capsys):
     assert code == 2 and "ray_cpus must be a whole number ≥ 1" in capsys.readouterr().err
 
 
-def test_a_seed_that_raises_is_returned_with_its_error(tmp_path):
-    r = sweep.run_seed("wh", 3, tmp_path, options={"wh": {"no_such_option": 1}})
+def test_a_section_that_raises_is_returned_with_its_error_and_stops_what_needs_it(tmp_path):
+    r = sweep.run_section("lr-src", 3, tmp_path, 1, {"lr-src": {"no_such_option": 1}})
     assert not r.ok and r.figures is None and "no_such_option" in r.error
-    assert "no_such_option" in (tmp_path / "seed-3" / "log.txt").read_text()
+    assert "no_such_option" in (tmp_path / "log-lr-src.txt").read_text()
+    after = sweep.run_section("lr-combined", 3, tmp_path, 1, None, False, r)
+    assert not after.ok and after.error == "not run: lr-src failed at seed 3"
+    assert not (tmp_path / "lr-combined.md").exists()
+
+
+def test_what_a_section_needs_runs_first_and_the_longest_path_leads():
+    every = reproduce.resolve("all")
+    assert sweep.width(["lr-src", "lr-combined"]) == 1 and sweep.width(["wh"]) == 1
+    assert sweep.width(every) == len(every) - 1  # all but lr-src beside lr-combined or lr-probes
+    summary = {s: {"seconds": {"0": 10.0}} for s in every}
+    summary["lr-dqn"]["seconds"] = {"0": 300.0, "1": 320.0, "2": None}
+    summary["lr-src"]["seconds"] = {"0": 200.0}
+    summary["lr-probes"]["seconds"] = {"0": 150.0}
+    order = sweep.priority(every, summary)
+    assert order[:3] == ["lr-src", "lr-dqn", "lr-probes"]  # 200 + 150 > 310 > 150
+    assert order[3:] == [s for s in every if s not in order[:3]]  # ties in report order
+    unknown = sweep.priority(every, {})
+    assert unknown[0] == "lr-src" and unknown[1:] == [s for s in every if s != "lr-src"]
 
 
 TINY_WH = protocol.WHConfig(
@@ -157,11 +173,14 @@ def test_lr_runs_each_seed_end_to_end_on_a_reduced_protocol(tmp_path):
             "lrc_config": long_range.LRCConfig(n_pairs=20, epochs=5, rows=2),
         },
     }
-    r = sweep.run_seed("lr", 5, tmp_path, options=options)
-    assert r.ok, r.error
-    artifacts = tmp_path / "seed-5" / "artifacts"
-    assert str(artifacts) in r.figures["lr-combined"]["src_kind"]
+    results = sweep.run_sections(
+        "lr", [5], lambda _: tmp_path, options=options, progress=False, ray_cpus=1
+    )
+    assert [(r.section, r.ok) for r in results] == [("lr-src", True), ("lr-combined", True)]
+    artifacts = tmp_path / "artifacts"
+    assert str(artifacts) in results[1].figures["src_kind"]
     saved = json.loads((artifacts / "lr_combined_results.json").read_text())
     assert saved["seed"] == 5 and saved["short_range_sha256"]
-    agg = sweep.aggregate("lr", [r])
+    assert "lr-src.md" in (tmp_path / "index.md").read_text()
+    agg = sweep.aggregate("lr", results)
     assert set(agg["sections"]) == {"lr-src", "lr-combined"}

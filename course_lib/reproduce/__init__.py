@@ -51,6 +51,15 @@ SECTIONS: dict[str, tuple[str, str]] = {
     ),
 }
 
+# section -> the sections whose artifacts it reads when they ran in the same run (the report's
+# artifacts folder; else it reads the committed ones): lr-combined and lr-probes hand over to the
+# SRC that lr-src trained at the same seed. A parallel run (course_lib.reproduce.sweep) starts a
+# section only after these.
+NEEDS: dict[str, tuple[str, ...]] = {
+    "lr-combined": ("lr-src",),
+    "lr-probes": ("lr-src",),
+}
+
 # group name -> sections; a section name is also accepted on the command line.
 GROUPS: dict[str, list[str]] = {
     "all": list(SECTIONS),
@@ -97,11 +106,12 @@ def run(
         path = report.write()
         LOG.info(f"   wrote {path}")
         results[section] = figures
-    _write_index(root)
+    write_index(root)
     return results
 
 
-def _write_index(root) -> None:
+def write_index(root) -> None:
+    """``root/index.md``: a link to each section's report found in ``root``."""
     lines = [
         "# Reproduction report\n",
         "Sections written so far (re-run `make reproduce` for all):\n",

@@ -1,12 +1,15 @@
-"""Multi-seed sweeps of the reproduce sections on Ray, and their aggregate over seeds.
+"""The reproduce sections as Ray tasks: a run of several sections in parallel, multi-seed
+sweeps, and their aggregate over seeds.
 
-``python -m course_lib reproduce TARGET --seeds 0-4`` runs one Ray task per seed. Each task runs
-every section of TARGET in order at that seed, in a folder of its own (``seed-K/``: the report,
-``figures.json``, ``artifacts/``, ``log.txt``), so ``lr`` at seed k trains the SRC that
-lr-combined at seed k uses. The aggregate gives, for every headline figure
-(:mod:`course_lib.reproduce.headlines`), the median, min, max and a 95 % percentile-bootstrap
-interval of the median over the seeds, beside the paper's number, with a strip plot per section.
-A seed that fails is reported with its error, never dropped.
+Every section at every seed is one Ray task (:func:`run_sections`), in a folder per seed
+(``seed-K/``: the reports, ``figures.json``, ``artifacts/``, ``log-SECTION.txt``). A section that
+reads another's artifacts (:data:`course_lib.reproduce.NEEDS`) waits for it at its seed, so
+``lr-combined`` at seed k hands over to the SRC that ``lr-src`` trained at seed k; the others run
+side by side, the longest first. ``reproduce all`` without ``--seeds`` runs the same way at one
+seed. The aggregate gives, for every headline figure (:mod:`course_lib.reproduce.headlines`), the
+median, min, max and a 95 % percentile-bootstrap interval of the median over the seeds, beside
+the paper's number, with a strip plot per section. A section that fails is reported with its
+error, never dropped.
 
 Ray runs locally on this machine's cores unless ``address`` names a cluster; the local instance
 listens on 127.0.0.1 only.
@@ -23,7 +26,7 @@ import re
 import sys
 import time
 import traceback
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -67,17 +70,18 @@ def processor() -> str:
     return f"{name}{flags}, {os.cpu_count()} cores"
 
 
-# ---------------------------------------------------------------- one seed
+# ---------------------------------------------------------------- one section at one seed
 
 
 @dataclass
-class SeedResult:
-    """What one seed's task gave: its figures per section, or the error that stopped it."""
+class SectionResult:
+    """What one section gave at one seed: its figures, or the error that stopped it."""
 
+    section: str
     seed: int
     folder: str
     seconds: float
-    figures: dict[str, dict] | None = None
+    figures: dict | None = None
     error: str | None = None
 
     @property
@@ -85,33 +89,54 @@ class SeedResult:
         return self.error is None
 
 
-def run_seed(
-    target: str,
+@contextlib.contextmanager
+def _workers(threads: int):
+    """A section's worker pools (core.parallel) get ``threads`` processes unless the user chose."""
+    old = os.environ.get(parallel.ENV)
+    os.environ.setdefault(parallel.ENV, str(threads))
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(parallel.ENV, None)
+
+
+def run_section(
+    section: str,
     seed: int,
-    out: str | Path,
+    folder: str | Path,
     threads: int = 1,
     options: Mapping[str, Mapping[str, Any]] | None = None,
-) -> SeedResult:
-    """Every section of ``target`` at ``seed`` in ``out/seed-<seed>``; errors are returned."""
+    update_artifacts: bool = False,
+    *needed: SectionResult,
+) -> SectionResult:
+    """``section`` at ``seed`` in ``folder`` (its report, ``artifacts/``, ``log-SECTION.txt``) on
+    ``threads`` torch threads and worker processes; errors are returned. ``needed``: the results
+    of the sections whose artifacts it reads (:data:`course_lib.reproduce.NEEDS`); it is not run
+    if one of them failed, since it would read the committed artifacts instead."""
     import torch
 
     from course_lib import reproduce
 
-    folder = Path(out) / f"seed-{seed}"
+    folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(max(1, int(threads)))  # a section may set its own count
-    # A section's worker pool (core.parallel) gets this task's share of the cores, not all of them.
-    os.environ.setdefault(parallel.ENV, str(max(1, int(threads))))
+    failed = [n.section for n in needed if not n.ok]
+    if failed:
+        error = f"not run: {', '.join(failed)} failed at seed {seed}"
+        return SectionResult(section, seed, str(folder), 0.0, error=error)
+    torch.set_num_threads(threads)  # a section may set its own count; the next starts afresh
     t0 = time.perf_counter()
-    with open(folder / "log.txt", "w") as log, contextlib.redirect_stderr(log):
+    log_path = folder / f"log-{section}.txt"
+    with open(log_path, "w") as log, contextlib.redirect_stderr(log), _workers(threads):
         try:
-            figures = reproduce.run(target, seed=seed, root=folder, options=options)
+            figures = reproduce.run(
+                section, seed, folder, update_artifacts=update_artifacts, options=options
+            )[section]
         except Exception:
             traceback.print_exc(file=log)
             error = traceback.format_exc(limit=-3).strip()
-            return SeedResult(seed, str(folder), time.perf_counter() - t0, error=error)
-    (folder / "figures.json").write_text(json.dumps(figures, indent=1, default=str) + "\n")
-    return SeedResult(seed, str(folder), time.perf_counter() - t0, figures=figures)
+            return SectionResult(section, seed, str(folder), time.perf_counter() - t0, error=error)
+    return SectionResult(section, seed, str(folder), time.perf_counter() - t0, figures=figures)
 
 
 # ---------------------------------------------------------------- on Ray
@@ -132,43 +157,96 @@ def _init_ray(address: str | None, cpus: int | None = None) -> bool:
     return True
 
 
-def _run_seeds(
+def width(sections: Sequence[str]) -> int:
+    """How many of ``sections`` can run at once at one seed: all but one of those on a chain of
+    :data:`course_lib.reproduce.NEEDS` (a section waits for what it needs)."""
+    from course_lib import reproduce
+
+    def chain(s: str) -> int:
+        return 1 + max((chain(n) for n in reproduce.NEEDS.get(s, ()) if n in sections), default=0)
+
+    return len(sections) - max(chain(s) for s in sections) + 1
+
+
+def priority(sections: Sequence[str], summary: dict | None = None) -> list[str]:
+    """``sections`` longest path first: a section's seconds (median over the committed sweep's
+    seeds; 1 where it has none) plus the longest of the sections that need it. What another
+    needs thus comes before it, and the long runs start first, so the short ones fill the cores
+    at the end."""
+    from course_lib import reproduce
+
+    if summary is None:
+        try:
+            summary = load_summary()
+        except FileNotFoundError:
+            summary = {}
+
+    def cost(s: str) -> float:
+        seconds = [v for v in summary.get(s, {}).get("seconds", {}).values() if v]
+        return float(np.median(seconds)) if seconds else 1.0
+
+    def level(s: str) -> float:
+        later = [d for d in sections if s in reproduce.NEEDS.get(d, ())]
+        return cost(s) + max((level(d) for d in later), default=0.0)
+
+    return sorted(sections, key=lambda s: -level(s))  # stable: report order among equals
+
+
+def run_sections(
     target: str,
     seeds: Sequence[int],
-    out: Path,
-    address: str | None,
-    options,
-    progress: bool,
+    folder: Callable[[int], Path],
+    address: str | None = None,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    progress: bool = True,
     ray_cpus: int | None = None,
-) -> list[SeedResult]:
-    """One Ray task per seed (torch threads split between them); results in seed order."""
+    update_artifacts: bool = False,
+) -> list[SectionResult]:
+    """Every section of ``target`` at every seed as one Ray task, in ``folder(seed)``; results in
+    seed order, then report order. Tasks start longest path first (:func:`priority`); one that
+    needs another's artifacts at its seed waits for it. The cores are split evenly between the
+    tasks that can run at once (a chain such as ``lr`` gets them all, ``all``'s sections one
+    each); a task's figures are those of a serial run, which no thread count changes."""
+    from course_lib import reproduce
+
+    sections = reproduce.resolve(target)
     started = _init_ray(address, ray_cpus)
     import ray
 
     try:
         cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
-        threads = max(1, cpus // len(seeds)) if not address else 1
-        task = ray.remote(num_cpus=threads, max_retries=0)(run_seed)
-        pending = {task.remote(target, s, str(out), threads, options): s for s in seeds}
-        results: dict[int, SeedResult] = {}
+        threads = 1 if address else max(1, cpus // (len(seeds) * width(sections)))
+        task = ray.remote(num_cpus=threads, max_retries=0)(run_section)
+        refs: dict[tuple[str, int], Any] = {}
+        for section in priority(sections):
+            for seed in seeds:
+                needed = [refs[n, seed] for n in reproduce.NEEDS.get(section, ()) if n in sections]
+                refs[section, seed] = task.remote(
+                    section, seed, str(folder(seed)), threads, options, update_artifacts, *needed
+                )
+        pending = {ref: key for key, ref in refs.items()}
+        results: dict[tuple[str, int], SectionResult] = {}
         t0 = time.perf_counter()
-        with bar(total=len(pending), desc=f"{target} seeds", enabled=progress) as seeds_bar:
+        with bar(total=len(pending), desc=f"{target} sections", enabled=progress) as done:
             while pending:
                 (ref,), _ = ray.wait(list(pending), num_returns=1)
-                seed = pending.pop(ref)
+                section, seed = pending.pop(ref)
                 try:
                     r = ray.get(ref)
                 except ray.exceptions.RayError as exc:  # the worker itself died
-                    r = SeedResult(seed, str(out / f"seed-{seed}"), time.perf_counter() - t0,
-                                   error=f"{type(exc).__name__}: {exc}")  # fmt: skip
-                results[seed] = r
-                state = "ok" if r.ok else "FAILED: " + r.error.splitlines()[-1]
-                seeds_bar.write(f"   seed {seed}: {state} ({r.seconds:.0f} s)", file=sys.stderr)
-                seeds_bar.update()
+                    r = SectionResult(section, seed, str(folder(seed)), time.perf_counter() - t0,
+                                      error=f"{type(exc).__name__}: {exc}")  # fmt: skip
+                results[section, seed] = r
+                state = "ok" if r.ok else "FAILED: " + str(r.error).splitlines()[-1]
+                done.write(f"   {section} at seed {seed}: {state} ({r.seconds:.0f} s)",
+                           file=sys.stderr)  # fmt: skip
+                done.update()
     finally:
         if started:
             ray.shutdown()
-    return [results[s] for s in seeds]
+    for seed in seeds:
+        reproduce.write_index(folder(seed))
+    return [results[s, seed] for seed in seeds for s in sections]
 
 
 # ---------------------------------------------------------------- aggregate
@@ -207,31 +285,33 @@ def summarise(values: Mapping[Any, float | None]) -> dict:
 
 def aggregate(
     target: str,
-    results: Sequence[SeedResult],
+    results: Sequence[SectionResult],
     wall_s: float | None = None,
     ray_cpus: int | None = None,
 ) -> dict:
-    """Every headline figure of every section of ``target`` over the seeds; ``ray_cpus``: the
-    local Ray's CPU count, where the sweep chose one."""
+    """Every headline figure of every section of ``target`` over the seeds, from each section's
+    result at each seed (a failed one is listed with its error); ``ray_cpus``: the local Ray's
+    CPU count, where the sweep chose one."""
     from course_lib import reproduce
 
-    ok = [r for r in results if r.ok]
+    seeds = list(dict.fromkeys(r.seed for r in results))
     sections = {}
     for section in reproduce.resolve(target):
+        got = [r for r in results if r.section == section]
         figures = {}
         for h in headlines(section):
-            per_seed = {r.seed: h.read((r.figures or {}).get(section, {})) for r in ok}
+            per_seed = {r.seed: h.read(r.figures or {}) for r in got if r.ok}
             figures[h.path] = {"label": h.label, "paper": h.paper, **summarise(per_seed)}
         sections[section] = {
-            "seeds": [r.seed for r in results],
-            "failed": {str(r.seed): str(r.error).splitlines()[-1] for r in results if not r.ok},
-            "seconds": {str(r.seed): round(r.seconds, 1) for r in results},
+            "seeds": [r.seed for r in got],
+            "failed": {str(r.seed): str(r.error).splitlines()[-1] for r in got if not r.ok},
+            "seconds": {str(r.seed): round(r.seconds, 1) for r in got},
             "figures": figures,
         }
     return {
         "target": target,
-        "seeds": [r.seed for r in results],
-        "failed": [r.seed for r in results if not r.ok],
+        "seeds": seeds,
+        "failed": [s for s in seeds if any(r.seed == s and not r.ok for r in results)],
         "wall_s": None if wall_s is None else round(wall_s, 1),
         "ray_cpus": ray_cpus,
         "processor": processor(),
@@ -313,6 +393,15 @@ def write_report(aggregate_: dict, out: str | Path) -> Path:
     return report.write()
 
 
+def check_ray_cpus(ray_cpus: int | None, address: str | None = None) -> None:
+    """``ray_cpus``: None, or a whole number ≥ 1 for a local Ray (a cluster has its own CPUs)."""
+    if ray_cpus is not None:
+        if not isinstance(ray_cpus, int) or isinstance(ray_cpus, bool) or ray_cpus < 1:
+            raise ValueError(f"ray_cpus must be a whole number ≥ 1, got {ray_cpus!r}")
+        if address:
+            raise ValueError("ray_cpus is for a local Ray: a cluster (address) has its own CPUs")
+
+
 def sweep(
     target: str,
     seeds: Sequence[int],
@@ -322,24 +411,25 @@ def sweep(
     progress: bool = True,
     ray_cpus: int | None = None,
 ) -> dict:
-    """Run a sweep (one Ray task per seed, in ``out/seed-K``), aggregate and report it; returns
-    the aggregate. ``address``: a Ray cluster (default: a local Ray on 127.0.0.1);
-    ``options[section]``: keyword arguments of that section's ``run``; ``ray_cpus``: the local
-    Ray's CPU count (default: the machine's cores), i.e. how many seeds run at once. More than
-    the cores runs more seeds at once, each on a share of them: 5 seeds on 2 cores then end
-    together instead of the fifth running alone after the first four."""
+    """Run a sweep (every section at every seed as a Ray task, :func:`run_sections`, in
+    ``out/seed-K``), aggregate and report it; returns the aggregate. ``address``: a Ray cluster
+    (default: a local Ray on 127.0.0.1); ``options[section]``: keyword arguments of that
+    section's ``run``; ``ray_cpus``: the local Ray's CPU count (default: the machine's cores)."""
     from course_lib import reproduce
 
     reproduce.resolve(target)
     if not seeds:
         raise ValueError("seeds: at least one seed is needed")
-    if ray_cpus is not None:
-        if not isinstance(ray_cpus, int) or isinstance(ray_cpus, bool) or ray_cpus < 1:
-            raise ValueError(f"ray_cpus must be a whole number ≥ 1, got {ray_cpus!r}")
-        if address:
-            raise ValueError("ray_cpus is for a local Ray: a cluster (address) has its own CPUs")
+    check_ray_cpus(ray_cpus, address)
+    out = Path(out).resolve()
     t0 = time.perf_counter()
-    results = _run_seeds(target, seeds, Path(out).resolve(), address, options, progress, ray_cpus)
+    results = run_sections(
+        target, seeds, lambda seed: out / f"seed-{seed}", address, options, progress, ray_cpus
+    )
+    for seed in seeds:
+        figures = {r.section: r.figures for r in results if r.seed == seed and r.ok}
+        text = json.dumps(figures, indent=1, default=str) + "\n"
+        (out / f"seed-{seed}" / "figures.json").write_text(text)
     agg = aggregate(target, results, time.perf_counter() - t0, ray_cpus)
     path = write_report(agg, out)
     if progress:
