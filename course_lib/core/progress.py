@@ -1,8 +1,8 @@
 """One progress style for long runs: tqdm bars on stderr, and ``logging`` for messages.
 
 Bars and messages go to stderr so that ``--json`` output on stdout stays clean, and to whatever
-``sys.stderr`` is when they are written, so that a sweep seed's ``log.txt`` (stderr redirected)
-holds them. Bars refresh at most every 2 s: a log file keeps a few lines per bar.
+``sys.stderr`` is when they are written, so that a Ray task's ``log-SECTION.txt`` (stderr
+redirected) holds them. Bars refresh at most every 2 s: a log file keeps a few lines per bar.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ def bar(
 
 
 class _Stderr(logging.Handler):
-    """Writes each record to the current ``sys.stderr`` (which a sweep seed redirects)."""
+    """Writes each record to the current ``sys.stderr`` (which a Ray task redirects)."""
 
     def emit(self, record: logging.LogRecord) -> None:
         print(self.format(record), file=sys.stderr)
