@@ -48,7 +48,7 @@ def _sections(args: argparse.Namespace) -> int:
             print(f"{r.section} failed (log: {root / f'log-{r.section}.txt'}):\n{r.error}",
                   file=sys.stderr)  # fmt: skip
     if args.json:
-        print(reproduce.dumps({r.section: r.figures for r in results if r.ok}))
+        print(reproduce.dumps({r.section: r.figures or {} for r in results if r.ok}))
     return 0 if all(r.ok for r in results) else 1
 
 
