@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 
 from course_lib.core import parallel
 from course_lib.lr.grasp_map import grasp_map
@@ -42,6 +43,11 @@ def test_map_ordered_and_default_workers_reject_bad_counts(monkeypatch):
     assert parallel.default_workers() == 3
 
 
+def test_workers_share_the_threads_instead_of_each_taking_them_all():
+    assert [parallel.thread_share(t, 2) for t in (1, 2, 3, 4)] == [1, 1, 1, 2]
+    assert parallel.thread_share(2, 1) == 2
+
+
 def test_parallel_grasp_map_equals_the_serial_one(hand_cell):
     """Six grasp tests across a zone and the bowl's centre: two worker processes return the
     serial map bit for bit (outcomes, lifts, hand-camera points), in grid order."""
@@ -56,8 +62,9 @@ def test_parallel_grasp_map_equals_the_serial_one(hand_cell):
 
 
 def test_parallel_src_evaluation_equals_the_serial_one(hand_cell):
-    """The committed SRC from three starts: src_protocol.evaluate on two workers returns
-    short_range.evaluate's runs (outcomes, steps, hand and tool paths, lifts) in start order."""
+    """The committed SRC from three starts: src_protocol.evaluate on two workers of one torch
+    thread returns short_range.evaluate's runs at two threads (outcomes, steps, hand and tool
+    paths, lifts) in start order."""
     from course_lib.core import paths, saved_policies
     from course_lib.lr import short_range, src_protocol, success
 
@@ -70,8 +77,13 @@ def test_parallel_src_evaluation_equals_the_serial_one(hand_cell):
         ((0.06, -0.04, 0.1), (0.05, 0.0)),
         ((-0.01, 0.05, 0.1), (-0.05, 0.0)),
     ]
-    serial = short_range.evaluate(hand_cell, controller, starts)
-    spread = src_protocol.evaluate(hand_cell, controller, starts, "test", workers=2)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)  # the serial runs at 2 threads, each worker at its share, 1
+    try:
+        serial = short_range.evaluate(hand_cell, controller, starts)
+        spread = src_protocol.evaluate(hand_cell, controller, starts, "test", workers=2)
+    finally:
+        torch.set_num_threads(threads)
     assert len({len(r.tool) for r in serial.runs}) > 1  # different paths: a reordering would show
     assert len(spread.runs) == len(serial.runs)
     for a, b in zip(serial.runs, spread.runs, strict=True):

@@ -38,6 +38,14 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
+def thread_share(threads: int, workers: int) -> int:
+    """Torch threads for each of ``workers`` processes started by one that has ``threads``: an
+    even share, at least 1. Workers whose threads together exceed the cores stall each other
+    (measured: an lr-src evaluation on 2 workers of 2 threads each, on 2 cores, ran 8 times
+    slower than on 2 workers of 1)."""
+    return max(1, threads // workers)
+
+
 def map_ordered(
     fn: Callable[[T], R],
     items: Iterable[T],

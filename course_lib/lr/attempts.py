@@ -111,8 +111,9 @@ def run_jobs(
     workers: int | None = 1,
 ) -> list[combined.Attempt]:
     """:func:`run_job` for each job, in order, on ``workers`` processes (None: the default
-    count), each with a cell of this config, a copy of the controllers and this process's torch
-    thread count; every job starts from a reset, so the attempts are the serial ones."""
+    count), each with a cell of this config, a copy of the controllers and its share of this
+    process's torch threads (:func:`~course_lib.core.parallel.thread_share`); every job starts
+    from a reset, so the attempts are the serial ones."""
     workers = parallel.default_workers() if workers is None else workers
     if workers == 1 or len(jobs) <= 1:
         return [
@@ -130,7 +131,7 @@ def run_jobs(
             cell.render_table,
             model,
             None if scripted else short.controller,
-            torch.get_num_threads(),
+            parallel.thread_share(torch.get_num_threads(), workers),
         ),
         progress=lambda r, **kw: bar(r, desc, enabled=progress, leave=False, **kw),
     )

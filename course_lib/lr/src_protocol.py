@@ -210,8 +210,10 @@ def evaluate(
     cell, controller, starts, desc: str, workers: int | None = None
 ) -> short_range.Evaluation:
     """:func:`course_lib.lr.short_range.evaluate` (without abort) on ``workers`` processes, each
-    with a cell of this config, a copy of the controller and this process's torch thread count:
-    the runs start from a reset each, so they are the serial ones, in order."""
+    with a cell of this config, a copy of the controller and its share of this process's torch
+    threads (:func:`~course_lib.core.parallel.thread_share`; the networks' products of a few rows
+    run on one thread at any count): the runs start from a reset each, so they are the serial
+    ones, in order."""
     starts = [(np.asarray(t, float), np.asarray(b, float)) for t, b in starts]
     workers = parallel.default_workers() if workers is None else workers
     if workers == 1:
@@ -223,7 +225,12 @@ def evaluate(
         starts,
         workers,
         initializer=_open_worker,
-        initargs=(cell.config, cell.render_table, controller, torch.get_num_threads()),
+        initargs=(
+            cell.config,
+            cell.render_table,
+            controller,
+            parallel.thread_share(torch.get_num_threads(), workers),
+        ),
         progress=lambda r, **kw: progress(r, desc=desc, **kw),
     )
     return short_range.Evaluation(runs, [b for _, b in starts], [t for t, _ in starts])
