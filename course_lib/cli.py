@@ -11,14 +11,17 @@ def _reproduce(args: argparse.Namespace) -> int:
     from course_lib import reproduce
 
     try:
-        reproduce.resolve(args.target)
+        sections = reproduce.resolve(args.target)
     except ValueError as exc:
         print(exc, file=sys.stderr)
         return 2
     if args.seeds is not None:
         return _sweep(args)
-    if len(reproduce.resolve(args.target)) > 1:
+    if len(sections) > 1:
         return _sections(args)
+    if args.ray_cpus is not None:
+        print("--ray-cpus is for a run of several sections or seeds (Ray)", file=sys.stderr)
+        return 2
     results = reproduce.run(
         args.target, seed=args.seed, root=args.out, update_artifacts=args.update_artifacts
     )

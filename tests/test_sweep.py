@@ -104,6 +104,8 @@ def test_ray_cpus_is_checked_before_ray_starts(tmp_path, capsys):
     assert code == 2 and "ray_cpus must be a whole number ≥ 1" in capsys.readouterr().err
     code = cli.main(["reproduce", "all", "--ray-cpus", "-1", "--out", str(tmp_path)])  # one seed
     assert code == 2 and "ray_cpus must be a whole number ≥ 1, got -1" in capsys.readouterr().err
+    code = cli.main(["reproduce", "wh", "--ray-cpus", "2", "--out", str(tmp_path)])  # no Ray
+    assert code == 2 and "--ray-cpus is for a run of several" in capsys.readouterr().err
 
 
 def test_a_section_that_raises_is_returned_with_its_error_and_stops_what_needs_it(tmp_path):
