@@ -36,16 +36,15 @@ def _sections(args: argparse.Namespace) -> int:
     from course_lib.core import paths
     from course_lib.reproduce import sweep
 
+    root = paths.reports(args.out).resolve()
     try:
-        sweep.check_ray_cpus(args.ray_cpus)
-    except ValueError as exc:
+        results = sweep.run_sections(
+            args.target, [args.seed], lambda _: root, ray_cpus=args.ray_cpus,
+            update_artifacts=args.update_artifacts,
+        )  # fmt: skip
+    except ValueError as exc:  # a bad --ray-cpus, refused before Ray starts
         print(exc, file=sys.stderr)
         return 2
-    root = paths.reports(args.out).resolve()
-    results = sweep.run_sections(
-        args.target, [args.seed], lambda _: root, ray_cpus=args.ray_cpus,
-        update_artifacts=args.update_artifacts,
-    )  # fmt: skip
     for r in results:
         if not r.ok:
             print(f"{r.section} failed (log: {root / f'log-{r.section}.txt'}):\n{r.error}",

@@ -210,6 +210,7 @@ def run_sections(
     from course_lib import reproduce
 
     sections = reproduce.resolve(target)
+    _check_ray_cpus(ray_cpus, address)
     started = _init_ray(address, ray_cpus)
     import ray
 
@@ -393,7 +394,7 @@ def write_report(aggregate_: dict, out: str | Path) -> Path:
     return report.write()
 
 
-def check_ray_cpus(ray_cpus: int | None, address: str | None = None) -> None:
+def _check_ray_cpus(ray_cpus: int | None, address: str | None = None) -> None:
     """``ray_cpus``: None, or a whole number ≥ 1 for a local Ray (a cluster has its own CPUs)."""
     if ray_cpus is not None:
         if not isinstance(ray_cpus, int) or isinstance(ray_cpus, bool) or ray_cpus < 1:
@@ -420,7 +421,6 @@ def sweep(
     reproduce.resolve(target)
     if not seeds:
         raise ValueError("seeds: at least one seed is needed")
-    check_ray_cpus(ray_cpus, address)
     out = Path(out).resolve()
     t0 = time.perf_counter()
     results = run_sections(
