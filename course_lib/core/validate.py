@@ -90,21 +90,51 @@ def count(value: Any, name: str, *, low: int = 0, high: int | None = None) -> in
     return n
 
 
+def seed(value: Any, name: str = "seed") -> int:
+    """A random seed: an integer ≥ 0 (numpy's and torch's seeds cannot be negative)."""
+    return count(value, name, low=0, high=2**63 - 1)
+
+
+def flag(value: Any, name: str) -> bool:
+    """``value`` as a bool: only ``True`` or ``False`` (a string such as ``'no'`` is truthy)."""
+    if not isinstance(value, bool | np.bool_):
+        raise ArgumentTypeError(f"{name} must be True or False, got {_describe(value)}")
+    return bool(value)
+
+
+def text(value: Any, name: str) -> str:
+    """A non-empty string."""
+    if not isinstance(value, str):
+        raise ArgumentTypeError(f"{name} must be a string, got {_describe(value)}")
+    if not value:
+        raise ValueError(f"{name} must be a non-empty string")
+    return value
+
+
+def _sequence(value: Any, name: str, length: int | None, min_length: int, what: str) -> None:
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
+        size = f"{length} " if length is not None else ""
+        raise ArgumentTypeError(f"{name} must be a sequence of {size}{what}, got {_describe(value)}")
+    if length is not None and len(value) != length:
+        raise ValueError(f"{name} must have {length} entries, got {len(value)}: {value!r}")
+    if len(value) < min_length:
+        raise ValueError(f"{name} must have at least {min_length} entries, got {value!r}")
+
+
 def reals(
     value: Any,
     name: str,
-    length: int,
+    length: int | None,
     *,
     low: float | None = None,
     high: float | None = None,
     open_low: bool = False,
     open_high: bool = False,
+    min_length: int = 0,
 ) -> tuple[float, ...]:
-    """A sequence of ``length`` real numbers, each checked as :func:`real` (``name[i]``)."""
-    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
-        raise ArgumentTypeError(f"{name} must be a sequence of {length} numbers, got {value!r}")
-    if len(value) != length:
-        raise ValueError(f"{name} must have {length} entries, got {len(value)}: {value!r}")
+    """A sequence of ``length`` real numbers (any number ≥ ``min_length`` if ``length`` is
+    None), each checked as :func:`real` (``name[i]``)."""
+    _sequence(value, name, length, min_length, "numbers")
     return tuple(
         real(v, f"{name}[{i}]", low=low, high=high, open_low=open_low, open_high=open_high)
         for i, v in enumerate(value)
@@ -112,13 +142,16 @@ def reals(
 
 
 def counts(
-    value: Any, name: str, length: int | None = None, *, low: int = 0, high: int | None = None
+    value: Any,
+    name: str,
+    length: int | None = None,
+    *,
+    low: int = 0,
+    high: int | None = None,
+    min_length: int = 0,
 ) -> tuple[int, ...]:
     """A sequence of integers (``length`` of them, if given), each checked as :func:`count`."""
-    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
-        raise ArgumentTypeError(f"{name} must be a sequence of integers, got {value!r}")
-    if length is not None and len(value) != length:
-        raise ValueError(f"{name} must have {length} entries, got {len(value)}: {value!r}")
+    _sequence(value, name, length, min_length, "integers")
     return tuple(count(v, f"{name}[{i}]", low=low, high=high) for i, v in enumerate(value))
 
 

@@ -88,7 +88,8 @@ def save_arrays(name: str, chapter: str, **arrays: Any) -> Path:
     _name(name)
     path = folder() / f"{name}.npz"
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, __chapter__=np.array(chapter), **{k: np.asarray(v) for k, v in arrays.items()})
+    kept: dict[str, Any] = {k: np.asarray(v) for k, v in arrays.items()}
+    np.savez(path, __chapter__=np.array(chapter), **kept)
     return path
 
 
