@@ -67,6 +67,8 @@ def as_tensor(
 
 def _widths(model: nn.Module) -> tuple[int | None, int | None]:
     """(inputs, outputs) of a model whose first and last layers are ``nn.Linear``, else None."""
+    if not isinstance(model, nn.Module):
+        raise validate.ArgumentTypeError(f"model must be a torch nn.Module, got {model!r}")
     linear = [m for m in model.modules() if isinstance(m, nn.Linear)]
     return (linear[0].in_features, linear[-1].out_features) if linear else (None, None)
 
@@ -81,6 +83,8 @@ def _data(model: nn.Module, x, y) -> tuple[torch.Tensor, torch.Tensor]:
     yt = as_tensor(y, "y", (None, n_out))
     if xt.shape[0] != yt.shape[0]:
         raise ValueError(f"x has {xt.shape[0]} rows but y has {yt.shape[0]}")
+    if xt.shape[0] == 0:
+        raise ValueError("x and y hold no patterns: a fit needs at least one")
     return xt, yt
 
 

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from course_lib.core import validate
 from course_lib.core.nets import RpropConfig
 
 # nfq.MeanQ and nfq.one_hot_actions as Chapter 06 names them
@@ -60,21 +61,22 @@ class NFQConfig:
     seed: int = 0  # initial weights of the Q-MLP
 
     def __post_init__(self) -> None:
-        if not self.hidden or any(int(h) < 1 for h in self.hidden):
-            raise ValueError(f"hidden must be ≥ 1 positive layer widths, got {self.hidden}")
+        validate.counts(self.hidden, "hidden", low=1, min_length=1)
         if self.output not in ("sigmoid", None):
             raise ValueError(f"output must be 'sigmoid' or None (linear), got {self.output!r}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"gamma must lie in (0, 1], got {self.gamma}")
-        if not 0.0 <= self.epsilon <= 1.0:
-            raise ValueError(f"epsilon must lie in [0, 1], got {self.epsilon}")
-        if self.hint_to_goal < 0:
-            raise ValueError(f"hint_to_goal must be ≥ 0, got {self.hint_to_goal}")
-        for name in ("episodes", "offline_updates", "max_steps", "keep_policies"):
-            if getattr(self, name) < (1 if name in ("max_steps", "keep_policies") else 0):
-                raise ValueError(f"{name} must be ≥ 1, got {getattr(self, name)}")
-        if self.failure_cost is not None and not np.isfinite(self.failure_cost):
-            raise ValueError(f"failure_cost must be finite or None, got {self.failure_cost}")
+        if not isinstance(self.rprop, RpropConfig):
+            raise validate.ArgumentTypeError(f"rprop must be an RpropConfig, got {self.rprop!r}")
+        validate.real(self.gamma, "gamma", low=0.0, high=1.0, open_low=True)
+        validate.real(self.epsilon, "epsilon", low=0.0, high=1.0)
+        validate.count(self.hint_to_goal, "hint_to_goal")
+        for name in ("episodes", "offline_updates"):
+            validate.count(getattr(self, name), name)
+        for name in ("max_steps", "keep_policies"):
+            validate.count(getattr(self, name), name, low=1)
+        if self.failure_cost is not None:
+            validate.real(self.failure_cost, "failure_cost (a finite cost, or None)")
+        validate.flag(self.fresh_fit, "fresh_fit")
+        validate.seed(self.seed)
 
 
 @dataclass
@@ -100,11 +102,13 @@ class Transitions:
         return len(self.actions)
 
     def __post_init__(self) -> None:
-        self.states = np.atleast_2d(np.asarray(self.states, dtype=np.float64))
-        self.next_states = np.atleast_2d(np.asarray(self.next_states, dtype=np.float64))
-        self.actions = np.asarray(self.actions, dtype=int).reshape(-1)
-        self.costs = np.asarray(self.costs, dtype=np.float64).reshape(-1)
-        self.outcomes = np.asarray(self.outcomes, dtype=np.int8).reshape(-1)
+        self.states = np.atleast_2d(validate.array(self.states, "states", finite=False))
+        self.next_states = np.atleast_2d(
+            validate.array(self.next_states, "next_states", finite=False)
+        )
+        self.actions = _indices(self.actions, "actions")
+        self.costs = validate.array(self.costs, "costs", finite=False).reshape(-1)
+        self.outcomes = _indices(self.outcomes, "outcomes").astype(np.int8)
         n = len(self.actions)
         for name in ("states", "next_states", "costs", "outcomes"):
             if len(getattr(self, name)) != n:
@@ -131,6 +135,14 @@ class Transitions:
         )
 
 
+def _indices(value: Any, name: str) -> np.ndarray:
+    """``value`` as a flat int array of whole numbers ≥ 0 (0.7 is no action index)."""
+    a = validate.array(value, name).reshape(-1)
+    if np.any(a != np.round(a)) or np.any(a < 0):
+        raise ValueError(f"{name} must be whole numbers ≥ 0, got {np.asarray(value)!r}")
+    return a.astype(int)
+
+
 def targets(q: QFunction, batch: Transitions, gamma: float = 1.0, failure_cost=None) -> np.ndarray:
     """The NFQ pattern set's targets for every stored transition (Riedmiller 2005, Fig. 1).
 
@@ -138,6 +150,11 @@ def targets(q: QFunction, batch: Transitions, gamma: float = 1.0, failure_cost=N
     virtual self-transition — or, with ``failure_cost`` set, the terminal target ``failure_cost``.
     With a sigmoid output the targets are clipped to its range [0, 1] (Riedmiller 2005).
     """
+    if not isinstance(batch, Transitions):
+        raise validate.ArgumentTypeError(f"batch must be a Transitions, got {type(batch).__name__}")
+    validate.real(gamma, "gamma", low=0.0, high=1.0, open_low=True)
+    if failure_cost is not None:
+        validate.real(failure_cost, "failure_cost (a finite cost, or None)")
     if len(batch) == 0:
         return np.zeros(0)
     successor = np.where((batch.outcomes == FAILURE)[:, None], batch.states, batch.next_states)
@@ -159,6 +176,8 @@ class NFQ:
         high: np.ndarray,
         config: NFQConfig = NFQConfig(),
     ):
+        if not isinstance(config, NFQConfig):
+            raise validate.ArgumentTypeError(f"config must be an NFQConfig, got {config!r}")
         self.config = config
         self.q = QFunction(actions, low, high, config.hidden, config.seed, config.output)
         self._initial = {k: v.clone() for k, v in self.q.model.state_dict().items()}
@@ -190,6 +209,7 @@ class NFQ:
 
     def act(self, state: np.ndarray, rng: np.random.Generator, epsilon: float = 0.0) -> int:
         """ε-greedy: a uniformly random action with probability ε, else argmin_b Q(s, b)."""
+        epsilon = validate.real(epsilon, "epsilon", low=0.0, high=1.0)
         if epsilon > 0.0 and rng.random() < epsilon:
             return int(rng.integers(self.q.n_actions))
         return int(self.q.greedy(state)[0])
@@ -227,6 +247,9 @@ def run_episode(
     classify: Callable[[bool, dict], int] = outcome_from_info,
 ) -> Episode:
     """Run one episode of a Gymnasium environment; cost = −reward."""
+    validate.function(policy, "policy", "state -> action index")
+    max_steps = validate.count(max_steps, "max_steps", low=1)
+    seed = None if seed is None else validate.seed(seed)
     obs, _ = env.reset(seed=seed)
     rows: list[tuple] = []
     outcome, total = CONTINUE, 0.0
@@ -271,8 +294,10 @@ def train(
 
     ``progress`` wraps the episode and offline-update ranges (e.g. ``tqdm.tqdm``).
     """
+    if not isinstance(learner, NFQ):
+        raise validate.ArgumentTypeError(f"learner must be an NFQ, got {learner!r}")
     cfg = learner.config
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(validate.seed(seed))
     wrap = progress or (lambda r, **_: r)
     data = Transitions.empty(learner.q.state_dim)
     log: list[dict] = []

@@ -15,15 +15,13 @@ from typing import cast
 import numpy as np
 import torch
 
-from course_lib.core import fused_rprop
+from course_lib.core import fused_rprop, validate
 from course_lib.core.nets import RpropConfig, mlp
 
 
 def one_hot_actions(n: int) -> np.ndarray:
     """Action encodings for an action set without geometry: the n unit vectors."""
-    if n < 1:
-        raise ValueError(f"n must be ≥ 1, got {n}")
-    return np.eye(n)
+    return np.eye(validate.count(n, "n", low=1))
 
 
 def directions_3d() -> np.ndarray:
@@ -76,14 +74,15 @@ class QFunction(GreedyQ):
         seed: int = 0,
         output: str | None = "sigmoid",
     ):
-        self.actions = np.atleast_2d(np.asarray(actions, dtype=np.float64))
-        self.low = np.asarray(low, dtype=np.float64).reshape(-1)
-        self.high = np.asarray(high, dtype=np.float64).reshape(-1)
+        self.actions = np.atleast_2d(validate.array(actions, "actions"))
+        self.low = validate.array(low, "low").reshape(-1)
+        self.high = validate.array(high, "high").reshape(-1)
         if self.low.shape != self.high.shape or not np.all(self.high > self.low):
             raise ValueError("low and high must have one entry per state component, high > low")
-        if not (np.isfinite(self.low).all() and np.isfinite(self.high).all()):
-            raise ValueError("low and high must be finite")
-        self.hidden = tuple(int(h) for h in hidden)
+        self.hidden = validate.counts(hidden, "hidden", low=1, min_length=1)
+        validate.seed(seed)
+        if output not in ("sigmoid", None):
+            raise ValueError(f"output must be 'sigmoid' or None (linear), got {output!r}")
         self.output = output
         sizes = [self.state_dim + self.actions.shape[1], *self.hidden, 1]
         self.model = mlp(sizes, hidden="sigmoid", output=output, seed=seed).float()
@@ -92,16 +91,17 @@ class QFunction(GreedyQ):
 
     def scale(self, states: np.ndarray) -> torch.Tensor:
         """States mapped onto [−1, 1] per component, as a float32 tensor."""
-        s = np.atleast_2d(np.asarray(states, dtype=np.float64))
-        if s.shape[1] != self.state_dim:
-            raise ValueError(f"states must have {self.state_dim} columns, got {s.shape[1]}")
-        if not np.isfinite(s).all():
-            raise ValueError("states contain non-finite values")
+        s = np.atleast_2d(validate.array(states, "states"))
+        if s.ndim != 2 or s.shape[1] != self.state_dim:
+            raise ValueError(f"states must have {self.state_dim} columns, got shape {s.shape}")
         return torch.as_tensor(2.0 * (s - self.low) / (self.high - self.low) - 1.0).float()
 
     def inputs(self, states: np.ndarray, actions: np.ndarray) -> torch.Tensor:
         """The network inputs (scaled s, encoding of a) for paired states and action indices."""
-        a = np.asarray(actions, dtype=int).reshape(-1)
+        a = validate.array(actions, "actions").reshape(-1)
+        if np.any(a != np.round(a)):
+            raise ValueError(f"actions must be action indices (whole numbers), got {actions!r}")
+        a = a.astype(int)
         if np.any((a < 0) | (a >= self.n_actions)):
             raise ValueError(f"action indices must lie in [0, {self.n_actions})")
         return torch.cat([self.scale(states), self._actions_t[a]], dim=1)
@@ -137,6 +137,15 @@ class QFunction(GreedyQ):
         ``fused_rprop.default_threads()``; the same bits at any count); else :meth:`_fit_torch`.
         ``tests/test_nfq.py`` checks both against autograd and ``torch.optim.Rprop``.
         """
+        inputs = self.state_dim + self.actions.shape[1]
+        x = torch.as_tensor(validate.array(_numpy(x), "x", (None, inputs)), dtype=torch.float32)
+        y = torch.as_tensor(validate.array(_numpy(y), "y").reshape(-1), dtype=torch.float32)
+        if len(x) < 1 or len(y) != len(x):
+            raise ValueError(f"x and y must hold the same ≥ 1 patterns, got {len(x)} and {len(y)}")
+        if not isinstance(config, RpropConfig):
+            raise validate.ArgumentTypeError(f"config must be an RpropConfig, got {config!r}")
+        if threads is not None:
+            threads = validate.count(threads, "threads", low=1)
         lib = fused_rprop.library()
         if lib is None:
             return self._fit_torch(x, y, config)
@@ -212,6 +221,11 @@ class QFunction(GreedyQ):
 
     def load_weights(self, weights: dict[str, np.ndarray]) -> None:
         self.model.load_state_dict({k: torch.as_tensor(np.asarray(v)) for k, v in weights.items()})
+
+
+def _numpy(value: object) -> object:
+    """A tensor as a numpy array (detached); anything else unchanged."""
+    return value.detach().numpy() if isinstance(value, torch.Tensor) else value
 
 
 class MeanQ(GreedyQ):

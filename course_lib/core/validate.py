@@ -114,7 +114,9 @@ def text(value: Any, name: str) -> str:
 def _sequence(value: Any, name: str, length: int | None, min_length: int, what: str) -> None:
     if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
         size = f"{length} " if length is not None else ""
-        raise ArgumentTypeError(f"{name} must be a sequence of {size}{what}, got {_describe(value)}")
+        raise ArgumentTypeError(
+            f"{name} must be a sequence of {size}{what}, got {_describe(value)}"
+        )
     if length is not None and len(value) != length:
         raise ValueError(f"{name} must have {length} entries, got {len(value)}: {value!r}")
     if len(value) < min_length:

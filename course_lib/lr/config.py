@@ -113,6 +113,11 @@ class JacoConfig:
             w, h = validate.counts(getattr(self, name), name, 2, low=1)
             if not (8 <= w <= 640 and 8 <= h <= 480):
                 raise ValueError(f"{name} must be (width, height) within 8..640 × 8..480")
+        validate.flag(self.bowl_uniform, "bowl_uniform")
+        if not isinstance(self.colour, colour.ColourRange):
+            raise validate.ArgumentTypeError(
+                f"colour must be a colour.ColourRange, got {self.colour!r}"
+            )
         validate.real(self.finger_open, "finger_open", low=0.0)
         validate.real(
             self.finger_closed, "finger_closed", low=self.finger_open, high=1.35, open_low=True

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from course_lib.core import seeding
+from course_lib.core import seeding, validate
 from course_lib.core.progress import bar
 from course_lib.lr import combined, long_range
 from course_lib.lr.activation import ACTIVATION
@@ -46,16 +46,21 @@ class EvaluationProtocol:
 
     def __post_init__(self) -> None:
         for name in ("heldout_pairs", "attempts", "pursuit_trials", "directions", "error_trials"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be ≥ 1, got {getattr(self, name)}")
-        if self.noise_trials < 0:
-            raise ValueError(f"noise_trials must be ≥ 0, got {self.noise_trials}")
-        if len(self.grid) != 2 or min(self.grid) < 2:
-            raise ValueError(f"grid must be two counts ≥ 2, got {self.grid}")
-        if not 0 <= self.grid_y <= 0.10 or not 0 <= self.bowl_y <= 0.10:
-            raise ValueError("grid_y and bowl_y must be in [0, 0.10] m (the area's half-width)")
+            validate.count(getattr(self, name), name, low=1)
+        validate.count(self.noise_trials, "noise_trials")
+        validate.counts(self.grid, "grid", 2, low=2)
+        for name in ("grid_y", "bowl_y"):  # the area's half-width
+            validate.real(
+                getattr(self, name), f"{name} (m, the area's half-width)", low=0, high=0.10
+            )
+        validate.real(self.start_z_min, "start_z_min (m)", low=0.0, high=0.5)
+        validate.reals(
+            self.radii, "radii (m, LR §VIII-A's turntable: ≤ 0.10)", None, low=0.0, high=0.10
+        )
+        validate.reals(self.errors_deg, "errors_deg", None, low=0.0, high=90.0)
         if list(self.errors_deg) != sorted(self.errors_deg):
             raise ValueError(f"errors_deg must be ascending, got {self.errors_deg}")
+        validate.reals(self.noise_sigmas, "noise_sigmas (image units)", None, low=0.0, high=2.0)
 
 
 REDUCED = EvaluationProtocol(

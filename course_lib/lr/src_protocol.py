@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from course_lib.core import nfq, parallel, q_mlp, seeding
+from course_lib.core import nfq, parallel, q_mlp, seeding, validate
 from course_lib.core.progress import bar as progress
 from course_lib.lr import short_range, success
 from course_lib.lr.activation import in_activation_area
@@ -96,16 +96,31 @@ class SRCProtocol:
         return JacoConfig(bowl_uniform=self.train_bowl_uniform)
 
     def __post_init__(self) -> None:
-        for name in ("selection_starts", "displaced_starts", "final_starts", "threads"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be ≥ 1, got {getattr(self, name)}")
-        if not 1 <= self.selected_from <= self.nfq.keep_policies:
-            raise ValueError(
-                f"selected_from must lie in 1 … nfq.keep_policies, got {self.selected_from}"
+        if not isinstance(self.predictor, success.SuccessConfig):
+            raise validate.ArgumentTypeError(
+                f"predictor must be a success.SuccessConfig, got {self.predictor!r}"
             )
+        if not isinstance(self.nfq, nfq.NFQConfig):
+            raise validate.ArgumentTypeError(f"nfq must be an nfq.NFQConfig, got {self.nfq!r}")
+        for name in ("selection_starts", "displaced_starts", "final_starts", "threads"):
+            validate.count(getattr(self, name), name, low=1)
+        validate.count(
+            self.selected_from,
+            "selected_from (1 … nfq.keep_policies)",
+            low=1,
+            high=self.nfq.keep_policies,
+        )
         success.check_heights(self.heights)
-        if not (self.final_bowls and self.map_bowls and self.map_dx and self.map_dy):
-            raise ValueError("final_bowls, map_bowls, map_dx and map_dy must not be empty")
+        for name in ("gate_heights", "train_bowl_uniform", "act_on_mean"):
+            validate.flag(getattr(self, name), name)
+        reach = JacoConfig.bowl_range  # m: bowl positions within the cell's ±15 cm
+        validate.reals(self.displaced, "displaced (m)", None, low=-reach, high=reach)
+        for name in ("final_bowls", "map_bowls"):
+            validate.reals(
+                getattr(self, name), f"{name} (m)", None, low=-reach, high=reach, min_length=1
+            )
+        for name in ("map_dx", "map_dy"):
+            validate.reals(getattr(self, name), f"{name} (m)", None, min_length=1)
 
 
 def gate(p: SRCProtocol) -> tuple[float, float] | None:

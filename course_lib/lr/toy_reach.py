@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from course_lib.core import validate
+
 
 @dataclass(frozen=True)
 class Reach1DConfig:
@@ -24,15 +26,14 @@ class Reach1DConfig:
     max_steps: int = 60  # truncation
 
     def __post_init__(self) -> None:
+        for name in ("goal", "width", "step", "noise", "cost"):
+            validate.real(getattr(self, name), name)
         if not -1.0 < self.goal - self.width < self.goal + self.width < 1.0:
             raise ValueError(f"goal ± width must lie in (−1, 1), got {self.goal} ± {self.width}")
         for name in ("width", "step", "cost"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.noise < 0:
-            raise ValueError(f"noise must be ≥ 0, got {self.noise}")
-        if self.max_steps < 1:
-            raise ValueError(f"max_steps must be ≥ 1, got {self.max_steps}")
+            validate.positive(getattr(self, name), name)
+        validate.real(self.noise, "noise", low=0.0)
+        validate.count(self.max_steps, "max_steps", low=1)
 
 
 class Reach1DEnv(gym.Env):

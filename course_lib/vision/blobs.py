@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from course_lib.core import validate
+
 OK, LOST, MERGED, SPURIOUS = "ok", "lost", "merged", "spurious"
 
 
@@ -40,16 +42,13 @@ class BlobConfig:
     margin: int = 2  # px of surrounding face included in the centroid window
 
     def __post_init__(self) -> None:
-        if self.count < 1:
-            raise ValueError(f"count must be ≥ 1, got {self.count}")
-        if not 0 < self.threshold < 255:
-            raise ValueError(f"threshold must be in (0, 255), got {self.threshold}")
-        if self.min_area < 1:
-            raise ValueError(f"min_area must be ≥ 1, got {self.min_area}")
-        if not self.max_elongation > 1:
-            raise ValueError(f"max_elongation must be > 1, got {self.max_elongation}")
-        if self.margin < 1:
-            raise ValueError(f"margin must be ≥ 1, got {self.margin}")
+        validate.count(self.count, "count", low=1)
+        validate.real(
+            self.threshold, "threshold (grey level)", low=0, high=255, open_low=True, open_high=True
+        )
+        validate.count(self.min_area, "min_area (px)", low=1)
+        validate.real(self.max_elongation, "max_elongation", low=1.0, open_low=True)
+        validate.count(self.margin, "margin (px)", low=1)
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from course_lib.core import validate
+
 
 @dataclass(frozen=True)
 class ColourRange:
@@ -31,14 +33,10 @@ class ColourRange:
     min_pixels: int = 4  # fewer matching pixels than this: "not visible"
 
     def __post_init__(self):
-        if len(self.hue) != 2 or not all(0 <= h <= 179 for h in self.hue):
-            raise ValueError(f"hue must be two values in 0..179, got {self.hue!r}")
-        if not 0 <= self.saturation_min <= 255:
-            raise ValueError(f"saturation_min must be in 0..255, got {self.saturation_min}")
-        if not 0 <= self.value_min <= 255:
-            raise ValueError(f"value_min must be in 0..255, got {self.value_min}")
-        if self.min_pixels < 1:
-            raise ValueError(f"min_pixels must be at least 1, got {self.min_pixels}")
+        validate.counts(self.hue, "hue (OpenCV's 0..179)", 2, high=179)
+        validate.count(self.saturation_min, "saturation_min", high=255)
+        validate.count(self.value_min, "value_min", high=255)
+        validate.count(self.min_pixels, "min_pixels", low=1)
 
 
 BOWL = ColourRange()

@@ -7,13 +7,12 @@ boundary predicted by the linearisation, ρ* = 2/(f′·g′), against the one o
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from course_lib.core import servo
+from course_lib.core import servo, validate
 from course_lib.core.bisection import bisect
 from course_lib.core.progress import bar
 from course_lib.wh import toy_worlds as m1
@@ -32,16 +31,14 @@ class MappingSetup:
     max_steps: int = 3000  # step limit of one run
 
     def __post_init__(self) -> None:
-        if self.samples < 2:
-            raise ValueError(f"samples must be ≥ 2, got {self.samples}")
-        if not (math.isfinite(self.noise) and self.noise >= 0):
-            raise ValueError(f"noise must be finite and ≥ 0, got {self.noise}")
+        validate.count(self.samples, "samples", low=2)
+        validate.real(self.noise, "noise (px)", low=0.0)
+        if not isinstance(self.fit, m1.FitConfig):
+            raise validate.ArgumentTypeError(f"fit must be a FitConfig, got {self.fit!r}")
+        validate.seed(self.seed)
         for name in ("rho", "tol"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {value}")
-        if self.max_steps < 1:
-            raise ValueError(f"max_steps must be ≥ 1, got {self.max_steps}")
+            validate.positive(getattr(self, name), name)
+        validate.count(self.max_steps, "max_steps", low=1)
 
 
 @dataclass

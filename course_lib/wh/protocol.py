@@ -65,19 +65,14 @@ class WHConfig:
     def __post_init__(self) -> None:
         names = ("samples", "test_samples", "hidden", "starts", "report_step", "tol_window")
         for name in names + ("goal_readings",):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be ≥ 1, got {getattr(self, name)}")
+            validate.count(getattr(self, name), name, low=1)
         validate.count(self.jitter_copies, "jitter_copies", low=0)
         validate.real(self.jitter_scale, "jitter_scale", low=0.0)
         validate.count(self.noise_readings, "noise_readings", low=2)
-        if self.iterations < 0:
-            raise ValueError(f"iterations must be ≥ 0, got {self.iterations}")
-        if self.max_steps < self.report_step:
-            raise ValueError(f"max_steps must be ≥ report_step, got {self.max_steps}")
+        validate.count(self.iterations, "iterations")
+        validate.count(self.max_steps, "max_steps (≥ report_step)", low=self.report_step)
         for name in ("rot_range_deg", "rot_cap_deg", "trans_cap_mm", "rho"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {value}")
+            validate.positive(getattr(self, name), name)
         validate.reals(self.trans_range_mm, "trans_range_mm", 3, low=0.0, open_low=True)
         validate.reals(self.start_min_error, "start_min_error", 3, low=0.0)
         validate.count(self.draws_per_sample, "draws_per_sample", low=1)
@@ -89,11 +84,9 @@ class WHConfig:
             validate.positive(entry[1], f"miscalibrations[{entry[0]!r}] focal factor")
             validate.reals(entry[2], f"miscalibrations[{entry[0]!r}] hand-eye rotation", 3)
         for name in ("tol_rot_deg", "tol_trans_mm", "broyden_min_step"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+            validate.positive(getattr(self, name), name)
         for name in ("new_goal", "outside_start"):
-            if len(getattr(self, name)) != 6:
-                raise ValueError(f"{name} must have 6 entries (°, °, °, mm, mm, mm)")
+            validate.reals(getattr(self, name), f"{name} (°, °, °, mm, mm, mm)", 6)
 
     @property
     def motion_range(self) -> np.ndarray:

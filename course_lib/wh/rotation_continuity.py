@@ -16,12 +16,13 @@ and rotations by 180° (where angle-axis, the rotation vector and the quaternion
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from course_lib.core import rotations as rot
+from course_lib.core import validate
 
 
 @dataclass(frozen=True)
@@ -125,16 +126,13 @@ class ProbeConfig:
     threshold: float = 10.0  # a ratio above this counts as a jump (continuous ones stay ≤ ~2)
 
     def __post_init__(self) -> None:
-        if not 0 < self.radius_deg <= 180:
-            raise ValueError(f"radius_deg must be in (0, 180], got {self.radius_deg}")
-        if not 0 < self.separation_deg < 90:
-            raise ValueError(f"separation_deg must be in (0, 90), got {self.separation_deg}")
-        if self.n_pairs < 1:
-            raise ValueError(f"n_pairs must be ≥ 1, got {self.n_pairs}")
-        if not 0 <= self.through_centre <= 1:
-            raise ValueError(f"through_centre must be in [0, 1], got {self.through_centre}")
-        if self.threshold <= 0:
-            raise ValueError(f"threshold must be > 0, got {self.threshold}")
+        validate.real(self.radius_deg, "radius_deg", low=0, high=180, open_low=True)
+        validate.real(
+            self.separation_deg, "separation_deg", low=0, high=90, open_low=True, open_high=True
+        )
+        validate.count(self.n_pairs, "n_pairs", low=1)
+        validate.real(self.through_centre, "through_centre", low=0, high=1)
+        validate.positive(self.threshold, "threshold")
 
 
 def random_unit_vectors(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -178,11 +176,25 @@ def discontinuity_ratio(encode: Callable[[np.ndarray], np.ndarray], R1, R2) -> f
     return float(np.max(jump / rot.geodesic_angle(R1, R2)))
 
 
+def one_at_a_time(encode: Callable[[np.ndarray], np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
+    """An encoder of stacks (n, 3, 3) → (n, k) from one of a single matrix (a student's)."""
+
+    def stacked(R: np.ndarray) -> np.ndarray:
+        return np.array([np.asarray(encode(r), dtype=float) for r in np.asarray(R)])
+
+    return stacked
+
+
 def probe(
-    config: ProbeConfig = ProbeConfig(), seed: int = 0, names=None, ratio=discontinuity_ratio
+    config: ProbeConfig = ProbeConfig(),
+    seed: int = 0,
+    names=None,
+    ratio=discontinuity_ratio,
+    encoders: Mapping[str, Callable[[np.ndarray], np.ndarray]] | None = None,
 ) -> dict[str, dict[str, float]]:
     """{parameterisation: {neighbourhood: largest ratio}}; the same pairs for every p.
-    ``ratio(encode, R1, R2)`` is the difference quotient's maximum (replaceable for exercises)."""
+    ``ratio(encode, R1, R2)`` is the difference quotient's maximum and ``encoders[name]`` an
+    encoder of stacks replacing ``name``'s (both replaceable for exercises)."""
     rng = np.random.default_rng(seed)
     pairs = {
         nb: pairs_around(
@@ -196,7 +208,8 @@ def probe(
         for nb in NEIGHBOURHOODS
     }
     names = list(PARAMETERISATIONS) if names is None else names
-    return {n: {nb: ratio(get(n).encode, *pairs[nb]) for nb in pairs} for n in names}
+    chosen = {n: (encoders or {}).get(n, get(n).encode) for n in names}
+    return {n: {nb: ratio(chosen[n], *pairs[nb]) for nb in pairs} for n in names}
 
 
 def range_ratios(

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from course_lib.core import nets
+from course_lib.core import nets, validate
 from course_lib.core import rotations as rot
 from course_lib.core.progress import bar
 from course_lib.wh.rotation_continuity import PARAMETERISATIONS, get, random_rotvecs_in_ball
@@ -44,22 +44,24 @@ class LearningConfig:
     names: tuple[str, ...] = field(default_factory=lambda: tuple(PARAMETERISATIONS))
 
     def __post_init__(self) -> None:
-        if not self.ranges_deg or any(not 0 < r <= 180 for r in self.ranges_deg):
-            raise ValueError(f"ranges_deg must be angles in (0, 180], got {self.ranges_deg}")
+        validate.reals(
+            self.ranges_deg, "ranges_deg", None, low=0, high=180, open_low=True, min_length=1
+        )
         for f in ("n_train", "n_test", "epochs"):
-            if getattr(self, f) < 1:
-                raise ValueError(f"{f} must be ≥ 1, got {getattr(self, f)}")
-        if not self.hidden or any(h < 1 for h in self.hidden):
-            raise ValueError(f"hidden must be positive widths, got {self.hidden}")
-        pts = np.asarray(self.points, dtype=float)
-        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 3:
+            validate.count(getattr(self, f), f, low=1)
+        validate.counts(self.hidden, "hidden", low=1, min_length=1)
+        validate.choice(self.activation, "activation", sorted(nets.ACTIVATIONS))
+        pts = validate.array(self.points, "points", (None, 3))
+        if len(pts) < 3:
             raise ValueError(f"points must be ≥ 3 points of shape (k, 3), got {pts.shape}")
-        if self.distance <= np.linalg.norm(pts, axis=1).max():
-            raise ValueError(f"distance must exceed the points' radius, got {self.distance}")
-        if not 0 < self.near_deg <= 180:
-            raise ValueError(f"near_deg must be in (0, 180], got {self.near_deg}")
-        if self.focal <= 0:
-            raise ValueError(f"focal must be > 0, got {self.focal}")
+        radius = float(np.linalg.norm(pts, axis=1).max())
+        validate.real(
+            self.distance, "distance (beyond the points' radius)", low=radius, open_low=True
+        )
+        validate.real(self.near_deg, "near_deg", low=0, high=180, open_low=True)
+        validate.positive(self.focal, "focal")
+        if not isinstance(self.names, tuple | list):
+            raise validate.ArgumentTypeError(f"names must be a tuple of names, got {self.names!r}")
         for n in self.names:
             get(n)
 

@@ -73,7 +73,11 @@ class PanCamera:
         if self.bearing + self.work_range >= math.atan(self.half_width / self.focal) or (
             self.bearing - self.work_range <= -math.atan(self.half_width / self.focal)
         ):
-            raise ValueError("work_range must keep the blob inside the image (half_width)")
+            raise ValueError(
+                f"bearing ± work_range must keep the blob inside the image (half_width): "
+                f"got bearing {self.bearing}, work_range {self.work_range}, "
+                f"half_width {self.half_width}, focal {self.focal}"
+            )
 
     @property
     def s_ref(self) -> float:
