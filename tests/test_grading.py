@@ -12,7 +12,8 @@ def test_passed_failed_not_implemented(capsys):
     bad = grading.check_function("square", lambda x: x * 2, CASES)
     assert bad.status == FAILED and [c.status for c in bad.cases] == [PASSED, FAILED]
     out = capsys.readouterr().out
-    assert "expected" in out and "received" in out and "input" in out
+    assert "input" in out and "returned [2. 6.]: wrong value" in out
+    assert "9" not in out  # the expected value is never shown
     assert (
         grading.check_function("square", grading.not_implemented, CASES).status == NOT_IMPLEMENTED
     )
@@ -95,4 +96,26 @@ def test_registered_checks_record_their_last_verdict(monkeypatch):
     }
     check_square(lambda x: x * 2)
     failing = grading.verdicts()["99.check_square"]["failing_case"]
-    assert failing == "case 2: expected [1. 9.], received [2. 6.]"
+    assert failing == "case 2: returned [2. 6.]: wrong value"
+
+
+def test_failures_say_what_failed_without_the_expected_value(capsys):
+    cases = [Case((1.0,), np.array([0.25, 0.5]), "a pair")]
+    for answer, why in [
+        (lambda x: np.zeros(3), "shape (3,), expected shape (2,)"),
+        (lambda x: np.array([np.nan, 0.5]), "not finite"),
+        (lambda x: None, "did the function return?"),
+        (lambda x: "text", "not the expected answer"),
+    ]:
+        result = grading.check_function("pair", answer, cases)
+        assert why in result.cases[0].message
+    out = capsys.readouterr().out
+    assert "0.25" not in out and "expected:" not in out
+
+
+def test_case_rng_is_fixed_in_the_visible_check_and_drawn_in_a_hidden_test(monkeypatch):
+    visible = grading.case_rng(5).uniform(size=3)
+    assert np.array_equal(visible, grading.case_rng(5).uniform(size=3)) and not grading.is_hidden()
+    monkeypatch.setattr(grading, "_hidden_seed", 123)
+    assert grading.is_hidden()
+    assert not np.array_equal(visible, grading.case_rng(5).uniform(size=3))

@@ -6,13 +6,14 @@ import nbformat
 import pytest
 
 from course_lib.core import paths
-from course_lib.course import release
+from course_lib.course import hidden, release
 
 SOLUTION = '''def f(x):
     """Square."""
     ### BEGIN SOLUTION
     return x**2
     ### END SOLUTION'''
+BEGIN, END = "### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS"
 CHECK = """r1 = ch09.check_square(f)
 ### BEGIN HIDDEN TESTS
 assert r1.passed
@@ -116,7 +117,7 @@ def test_mark_writes_nbgrader_metadata_and_keeps_points():
     "sources, message",
     [
         ((SOLUTION + "\n" + CHECK,), "split them"),
-        (("r1 = ch09.check_square(f)",), "no hidden test"),
+        (("r1 = ch09.check_square()",), "one positional argument"),
         (("### BEGIN HIDDEN TESTS\nassert True\n### END HIDDEN TESTS",), "outside"),
         ((CHECK, CHECK), "repeat"),
         (("r1 = ch09.check_a(f)\nr2 = ch09.check_b(f)",), "2 checks"),
@@ -125,6 +126,21 @@ def test_mark_writes_nbgrader_metadata_and_keeps_points():
 def test_mark_refuses_what_nbgrader_would_not_grade(sources, message):
     with pytest.raises(release.ReleaseError, match=message):
         release.mark(_cells(*sources))
+
+
+def test_release_writes_each_grade_cells_hidden_test():
+    nb = _cells(SOLUTION, CHECK, "r2 = ch09.check_cube(lambda x: x**3)\nprint(r2)")
+    release.mark(nb)
+    code = hidden.cell_code("09.check_square", "f")
+    assert nb.cells[1].source == f"r1 = ch09.check_square(f)\n{BEGIN}\n{code}\n{END}"
+    assert "assert r1.passed" not in nb.cells[1].source  # the old region is replaced
+    cube = hidden.cell_code("09.check_cube", "lambda x: x**3")
+    assert nb.cells[2].source.endswith(f"print(r2)\n{BEGIN}\n{cube}\n{END}")  # appended
+    before = [c.source for c in nb.cells]
+    release.mark(nb)
+    assert [c.source for c in nb.cells] == before  # idempotent
+    student = release.student_version(nb)
+    assert student.cells[2].source == "r2 = ch09.check_cube(lambda x: x**3)\nprint(r2)"
 
 
 def test_checksum_is_nbgraders():

@@ -6,9 +6,12 @@ it passed and the library's reference (with a visible note) when it did not.
 
 Every chapter's checks are registered with :func:`exercise` so that the test suite can show each
 one failing on a deliberately wrong implementation and passing on the reference, and so that the
-batch grader (:mod:`course_lib.course.batch_grade`) can read each exercise's last verdict
-(:data:`RESULTS`). With the environment variable ``COURSE_LIB_CASE_TIMEOUT`` set (seconds), a
-case that runs longer fails as timed out, and the check stops there.
+hidden tests (:mod:`course_lib.course.hidden`) can grade it afresh. A visible check says which
+case failed and how (its input, what the answer returned or raised), never the expected value:
+a "predict" exercise's answer or the reference's output stays out of the notebook. Cases drawn
+with :func:`case_rng` are fixed in the visible check and drawn anew in a hidden test. With the
+environment variable ``COURSE_LIB_CASE_TIMEOUT`` set (seconds), a case that runs longer fails as
+timed out, and the check stops there.
 """
 
 from __future__ import annotations
@@ -32,6 +35,28 @@ NOT_IMPLEMENTED = "not implemented yet"
 
 _SYMBOL = {PASSED: "✔", FAILED: "✘", NOT_IMPLEMENTED: "…"}
 CASE_TIMEOUT_ENV = "COURSE_LIB_CASE_TIMEOUT"
+# set only by a hidden test's process (course_lib.course.hidden): the seed of its drawn cases
+_hidden_seed: int | None = None
+_student_depth = 0  # > 0 while a check runs the student's answer
+
+
+def case_rng(seed: int) -> np.random.Generator:
+    """The random generator a check draws its cases from: seeded with ``seed`` in the visible
+    check, and with a draw made at grade time (that the notebook cannot know) in a hidden test."""
+    if _hidden_seed is None:
+        return np.random.default_rng(seed)
+    return np.random.default_rng([_hidden_seed, seed])
+
+
+def is_hidden() -> bool:
+    """Whether the checks run inside a hidden test (cases drawn at grade time)."""
+    return _hidden_seed is not None
+
+
+def in_student_code() -> bool:
+    """Whether a check is running the student's answer right now (the hidden test's forbidden
+    callables raise only then, so the check itself may still compute its expected values)."""
+    return _student_depth > 0
 
 
 class CaseTimeout(BaseException):
@@ -157,11 +182,20 @@ def time_limit(seconds: float | None) -> Iterator[None]:
         signal.signal(signal.SIGALRM, previous)
 
 
+def _call_student(func: Callable, case: Case) -> Any:
+    global _student_depth
+    _student_depth += 1
+    try:
+        return func(*case.args, **case.kwargs)
+    finally:
+        _student_depth -= 1
+
+
 def _run_case(func: Callable, case: Case, compare: Callable[[Any, Any], bool]) -> CaseResult:
     limit = case_timeout()  # outside the try: a bad setting is the grader's error
     try:
         with time_limit(limit):
-            received = func(*case.args, **case.kwargs)
+            received = _call_student(func, case)
     except CaseTimeout as exc:
         return CaseResult(case, FAILED, message=str(exc))
     except NotImplementedError:
@@ -174,7 +208,25 @@ def _run_case(func: Callable, case: Case, compare: Callable[[Any, Any], bool]) -
         ok = compare(received, case.expected)
     except Exception as exc:
         return CaseResult(case, FAILED, received, f"could not be compared: {exc}")
-    return CaseResult(case, PASSED if ok else FAILED, received)
+    if ok:
+        return CaseResult(case, PASSED, received)
+    why = f"returned {_short(received)}: {_why(received, case)}"
+    return CaseResult(case, FAILED, received, why)
+
+
+def _why(received: Any, case: Case) -> str:
+    """What property of a rejected answer failed, without showing the expected value."""
+    if received is None:
+        return "a value was expected (did the function return?)"
+    try:
+        r, e = np.asarray(received, dtype=float), np.asarray(case.expected, dtype=float)
+    except (TypeError, ValueError):
+        return "not the expected answer"
+    if r.shape != e.shape:
+        return f"shape {r.shape}, expected shape {e.shape}"
+    if not np.all(np.isfinite(r)) and np.all(np.isfinite(e)):
+        return "not finite (NaN or inf)"
+    return "wrong value"
 
 
 def _print(result: CheckResult, show_inputs: bool) -> None:
@@ -189,8 +241,7 @@ def _print(result: CheckResult, show_inputs: bool) -> None:
         print(f"    ✘ {label}")
         if show_inputs:
             print(f"      input:    {_short(cr.case.args)}")
-        print(f"      expected: {_short(cr.case.expected)}")
-        print(f"      received: {cr.message or _short(cr.received)}")
+        print(f"      {cr.message}")
 
 
 def check_function(
@@ -249,7 +300,10 @@ class Exercise:
     """A check together with an answer it must accept and answers it must reject.
 
     ``check`` takes the student's function (or value) and returns a :class:`CheckResult`;
-    ``reference`` must pass; every element of ``wrong`` must fail.
+    ``reference`` must pass; every element of ``wrong`` must fail. ``forbid`` names (dotted
+    paths) the callables an answer must not call, beside the reference itself: in the hidden
+    test they raise while the answer runs (e.g. SciPy's one-liner where the exercise is the
+    derivation).
     """
 
     chapter: str
@@ -257,6 +311,11 @@ class Exercise:
     check: Callable[..., CheckResult]
     reference: Callable[[], Any]
     wrong: tuple[Callable[[], Any], ...]
+    forbid: tuple[str, ...] = ()
+
+    @property
+    def key(self) -> str:
+        return f"{self.chapter}.{self.name}"
 
 
 EXERCISES: dict[str, Exercise] = {}
@@ -264,14 +323,22 @@ EXERCISES: dict[str, Exercise] = {}
 RESULTS: dict[str, CheckResult] = {}
 
 
-def exercise(chapter: str, reference: Callable[[], Any], wrong: Sequence[Callable[[], Any]]):
-    """Register a check. ``reference`` and each of ``wrong`` are factories giving the answer."""
+def exercise(
+    chapter: str,
+    reference: Callable[[], Any],
+    wrong: Sequence[Callable[[], Any]],
+    forbid: Sequence[str] = (),
+):
+    """Register a check. ``reference`` and each of ``wrong`` are factories giving the answer;
+    ``forbid``: dotted paths of callables the answer must not call (see :class:`Exercise`)."""
 
     def decorate(check: Callable[..., CheckResult]) -> Callable[..., CheckResult]:
         key = f"{chapter}.{check.__name__}"
         if not wrong:
             raise ValueError(f"exercise {key}: give at least one wrong implementation")
-        EXERCISES[key] = Exercise(chapter, check.__name__, check, reference, tuple(wrong))
+        EXERCISES[key] = Exercise(
+            chapter, check.__name__, check, reference, tuple(wrong), tuple(forbid)
+        )
 
         @functools.wraps(check)
         def recorded(*args: Any, **kwargs: Any) -> CheckResult:
@@ -293,9 +360,7 @@ def verdicts(results: dict[str, CheckResult] | None = None) -> dict[str, dict]:
         where = ""
         if failing:
             i, bad = failing[0]
-            label = bad.case.label or f"case {i}"
-            seen = f"expected {_short(bad.case.expected)}, received {_short(bad.received)}"
-            where = f"{label}: {bad.message or seen}"
+            where = f"{bad.case.label or f'case {i}'}: {bad.message}"
         out[key] = {
             "status": result.status,
             "cases_passed": sum(c.status == PASSED for c in result.cases),

@@ -9,14 +9,17 @@ becomes ``YOUR ANSWER HERE``.
 Release also writes the nbgrader cell metadata of ``solutions/`` from the markers, so that
 nbgrader grades the same exercises as ``course_lib grade``: a cell with a solution region is an
 nbgrader solution cell; a cell that calls a chapter's check (``r1 = ch01.check_x(x)``) is a
-locked grade cell worth ``points`` (1 unless the author set another value), and must hold a
-hidden test of that exercise. Student cells are locked and checksummed as nbgrader does.
+locked grade cell worth ``points`` (1 unless the author set another value). Release writes that
+cell's hidden-test region itself (:func:`course_lib.course.hidden.cell_code`: the exercise's
+hidden test on the check's argument, in a fresh process), replacing what was there or appending
+it. Student cells are locked and checksummed as nbgrader does.
 Outputs, execution counts and other metadata are stripped from both versions, so committed
 notebooks diff cleanly.
 """
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import re
 from pathlib import Path
@@ -24,6 +27,7 @@ from pathlib import Path
 import nbformat
 
 from course_lib.core import paths
+from course_lib.course import hidden
 
 KERNELSPEC = {"name": "python3", "display_name": "Python 3 (ipykernel)", "language": "python"}
 _BEGIN = re.compile(r"^(\s*)### BEGIN (SOLUTION|HIDDEN TESTS)\s*$")
@@ -79,6 +83,43 @@ def check_of(source: str) -> tuple[str, str] | None:
     return found[0] if found else None
 
 
+def answer_of(source: str, where: str = "") -> str:
+    """The source of the argument a grade cell passes to its check (the student's answer)."""
+    text = strip_regions(source, "code", where)
+    try:
+        tree = ast.parse(text)
+    except SyntaxError as exc:
+        raise ReleaseError(f"{where}: the check cell does not parse: {exc}") from None
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr.startswith("check_")
+            and len(node.args) == 1
+        ):
+            return ast.get_source_segment(text, node.args[0]) or ast.unparse(node.args[0])
+    raise ReleaseError(f"{where}: a check call takes the answer as its one positional argument")
+
+
+def with_hidden_test(source: str, chapter: str, check: str, where: str = "") -> str:
+    """A grade cell's source with its hidden region set to the exercise's hidden test."""
+    code = hidden.cell_code(f"{chapter}.{check}", answer_of(source, where))
+    region = ["### BEGIN HIDDEN TESTS", code, "### END HIDDEN TESTS"]
+    lines, out, inside, done = source.split("\n"), [], False, False
+    for line in lines:
+        begin, end = _BEGIN.match(line), _END.match(line)
+        if begin and begin[2] == "HIDDEN TESTS":
+            inside = True
+        elif inside and end:
+            inside = False
+            if not done:
+                out += region
+                done = True
+        elif not inside:
+            out.append(line)
+    return "\n".join(out if done else [*out, *region])
+
+
 def grade_id(chapter: str, check: str) -> str:
     """nbgrader's id of an exercise's grade cell, e.g. ``ch01_check_matrix_to_rpy``."""
     return f"ch{chapter}_{check}"
@@ -100,8 +141,7 @@ def mark(nb: nbformat.NotebookNode, where: str = "") -> nbformat.NotebookNode:
         if check and "SOLUTION" in regions:
             raise ReleaseError(f"{here}: a solution and its check in one cell; split them")
         if check:
-            if "HIDDEN TESTS" not in regions:
-                raise ReleaseError(f"{here}: the check cell of {check[1]} has no hidden test")
+            cell.source = with_hidden_test(cell.source, *check, here)
             cell.metadata["nbgrader"] = {
                 "grade": True,
                 "grade_id": grade_id(*check),
