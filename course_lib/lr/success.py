@@ -15,6 +15,7 @@ one owner of that decision: θ, the height range where σ's verdict counts (ours
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +26,7 @@ from numpy.typing import ArrayLike
 
 from course_lib.core import artifacts, validate
 from course_lib.core.nets import RpropConfig, mlp, predict, train_rprop
+from course_lib.core.step_training import StepRule, train_with_step
 from course_lib.lr.types import Cell, HandObservation
 
 THETA = 0.95  # θ (LR §VI-A): σ ≥ θ counts as success
@@ -93,6 +95,10 @@ def is_goal(
     only while the tool height τ_z lies in that range, the heights σ's grasp tests were made at
     (the image point alone does not say where on the rim the hand is higher or lower, since the
     hand camera is skewed)."""
+    sigma = validate.real(sigma, "sigma (a success probability)", low=0.0, high=1.0)
+    tool = validate.array(tool, "tool (τ_x, τ_y, τ_z in m)", (3,))
+    validate.real(threshold, "threshold", low=0.0, high=1.0, open_low=True)
+    check_heights(heights)
     return bool(sigma >= threshold) and within_heights(tool, heights)
 
 
@@ -121,6 +127,8 @@ class SuccessPredictor:
         config: SuccessConfig = SuccessConfig(),
         heights: tuple[float, float] | None = None,
     ):
+        if not isinstance(config, SuccessConfig):
+            raise validate.ArgumentTypeError(f"config must be a SuccessConfig, got {config!r}")
         self.config = config
         self.heights = heights
         self.models = [
@@ -129,14 +137,22 @@ class SuccessPredictor:
         ]
         self.metadata: dict = {}
 
-    def fit(self, points: np.ndarray, success: np.ndarray) -> np.ndarray:
+    def fit(
+        self, points: np.ndarray, success: np.ndarray, step: StepRule | None = None
+    ) -> np.ndarray:
         """Rprop on the squared error for ``config.epochs`` epochs (each net); returns the loss
-        curve (the mean over the nets)."""
+        curve (the mean over the nets). ``step``: an Rprop step rule on numpy arrays (Chapter
+        05's exercise, :func:`course_lib.core.step_training.train_with_step`) in place of
+        ``torch.optim.Rprop``."""
         p = _points(points)
-        y = np.asarray(success, dtype=float).reshape(-1, 1)
-        if len(y) != len(p) or not np.isin(y, (0.0, 1.0)).all():
-            raise ValueError("success must hold one 0/1 label per point")
+        y = _labels(success, "success").astype(float).reshape(-1, 1)
+        if len(y) != len(p):
+            raise ValueError(f"success must hold one 0/1 label per point: {len(y)} for {len(p)}")
+        if step is not None:
+            validate.function(step, "step", "an Rprop step rule")
         config = RpropConfig(epochs=self.config.epochs)
+        if step is not None:
+            return np.mean([train_with_step(m, p, y, step, config) for m in self.models], axis=0)
         return np.mean([train_rprop(m, p, y, config) for m in self.models], axis=0)
 
     def __call__(self, points: np.ndarray) -> np.ndarray | float:
@@ -167,6 +183,17 @@ class SuccessPredictor:
     def cost(self, point: np.ndarray) -> float:
         """LR §VI-A's cost of the state whose hand-image point is ``point``."""
         return cost(self(point), self.config.threshold, self.config.step_cost)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The predictor as plain named arrays (its weights, config and heights as JSON), for
+        ``course_lib.course.workbook.save_arrays``; :func:`from_arrays` reads them back."""
+        meta = {"config": self.config.__dict__, "heights": self.heights}
+        weights = {
+            f"w{i}_{k}": v.numpy()
+            for i, m in enumerate(self.models)
+            for k, v in m.state_dict().items()
+        }
+        return {"predictor_json": np.array(json.dumps(meta)), **weights}
 
     def save(self, path: str | Path, metadata: dict | None = None) -> Path:
         """Weights and metadata as ``.npz`` (plain arrays, loadable without pickle)."""
@@ -207,6 +234,35 @@ def load_predictor(path: str | Path) -> SuccessPredictor:
     return pred
 
 
+def from_arrays(arrays: dict[str, np.ndarray]) -> SuccessPredictor:
+    """A predictor from :meth:`SuccessPredictor.arrays`' arrays; ValueError naming what is
+    missing or malformed."""
+    import torch
+
+    if "predictor_json" not in arrays:
+        raise ValueError("arrays hold no predictor_json: not a predictor's arrays")
+    meta = json.loads(str(arrays["predictor_json"]))
+    pred = SuccessPredictor(SuccessConfig(**meta["config"]))
+    for i, model in enumerate(pred.models):
+        head = f"w{i}_"
+        state = {
+            k[len(head) :]: torch.as_tensor(np.asarray(v))
+            for k, v in arrays.items()
+            if k.startswith(head)
+        }
+        try:
+            model.load_state_dict(state)
+        except RuntimeError as e:
+            raise ValueError(
+                f"the arrays' weights of net {i} do not fit a 2-{pred.config.hidden}-1 net: {e}"
+            ) from e
+        if not all(torch.isfinite(v).all() for v in state.values()):
+            raise ValueError(f"the arrays' weights of net {i} are not finite")
+    heights = meta.get("heights")
+    pred.heights = None if heights is None else tuple(heights)
+    return pred
+
+
 def fit_checked(
     config: SuccessConfig, collect: Callable[[int, Callable | None], GraspTests]
 ) -> tuple[SuccessPredictor, GraspTests, np.ndarray]:
@@ -241,22 +297,39 @@ def precision_recall(sigma: ArrayLike, success: ArrayLike, threshold: float) -> 
     Precision: of the points predicted successful, the fraction that really succeeded (NaN if
     none is predicted); recall: of the real successes, the fraction predicted (NaN if none).
     """
-    s, y = validate.array(sigma, "sigma").reshape(-1), np.asarray(success, bool).reshape(-1)
+    s, y = _sigma(sigma), _labels(success, "success")
     if len(s) != len(y):
         raise ValueError(f"sigma has {len(s)} values, success {len(y)}")
-    validate.real(threshold, "threshold")
+    validate.real(threshold, "threshold", low=0.0, high=1.0, open_low=True)
     hit = s >= threshold
     precision = float(np.mean(y[hit])) if hit.any() else float("nan")
     recall = float(np.mean(hit[y])) if y.any() else float("nan")
     return precision, recall
 
 
+def _sigma(sigma: ArrayLike) -> np.ndarray:
+    s = validate.array(sigma, "sigma").reshape(-1)
+    if np.any((s < 0) | (s > 1)):
+        raise ValueError("sigma must hold success probabilities in [0, 1]")
+    return s
+
+
+def _labels(value: ArrayLike, name: str) -> np.ndarray:
+    """Outcomes as a flat bool array: bools or 0/1 (a 0.5 or a NaN is no outcome)."""
+    a = np.asarray(value)
+    if a.dtype.kind != "b":
+        a = validate.array(value, name)
+        if not np.isin(a, (0.0, 1.0)).all():
+            raise ValueError(f"{name} must hold outcomes (True/False or 0/1), got {value!r}"[:200])
+    return a.astype(bool).reshape(-1)
+
+
 def accuracy(sigma: ArrayLike, success: ArrayLike, cut: float = 0.5) -> float:
     """Fraction of outcomes the rule σ ≥ ``cut`` gets right."""
-    s, y = validate.array(sigma, "sigma").reshape(-1), np.asarray(success, bool).reshape(-1)
+    s, y = _sigma(sigma), _labels(success, "success")
     if len(s) != len(y):
         raise ValueError(f"sigma has {len(s)} values, success {len(y)}")
-    validate.real(cut, "cut")
+    validate.real(cut, "cut", low=0.0, high=1.0)
     return float(np.mean((s >= cut) == y))
 
 
@@ -281,6 +354,17 @@ class GraspTests:
     bowl: np.ndarray  # (n, 2) bowl position (area frame, m)
     lift: np.ndarray  # (n,) m the bowl rose
     sim_time: float = 0.0  # simulated seconds the tests took
+
+    def __post_init__(self) -> None:
+        self.points = validate.array(self.points, "points", (None, 2))
+        self.success = _labels(self.success, "success")
+        n = len(self.points)
+        self.tool = validate.array(self.tool, "tool", (n, 3))
+        self.bowl = validate.array(self.bowl, "bowl", (n, 2))
+        self.lift = validate.array(self.lift, "lift", (n,))
+        if len(self.success) != n:
+            raise ValueError(f"success has {len(self.success)} outcomes for {n} points")
+        self.sim_time = validate.real(self.sim_time, "sim_time", low=0.0)
 
     def __len__(self) -> int:
         return len(self.success)

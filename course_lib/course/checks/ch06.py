@@ -261,3 +261,128 @@ def check_epsilon_greedy_episode(answer, quiet: bool = False) -> grading.CheckRe
         show_inputs=False,
         quiet=quiet,
     )
+
+
+# ---------------------------------------------------------------- 5. one NFQ iteration
+
+
+def reference_nfq_iteration(q, data, episode, fit, gamma):
+    """One NFQ iteration (Riedmiller 2005, Fig. 1; LR §VI-A,C): store the new episode's
+    transitions (``episode`` None: an offline update), build the pattern set from Q_k = ``q``
+    over *every* stored transition (failures bootstrap from their own state, goals are
+    terminal, targets clipped to the sigmoid's [0, 1]) and hand it to
+    ``fit(states, actions, targets)``; return the stored transitions."""
+    data = data if episode is None else data.extend(episode)
+    succ = reference_virtual_successors(data.states, data.next_states, data.outcomes)
+    y = reference_pattern_targets(q.all_actions(succ), data.costs, data.outcomes, gamma)
+    fit(data.states, data.actions, np.clip(y, 0.0, 1.0))
+    return data
+
+
+def _transitions(rng, n: int, failures: int, goals: int) -> nfq.Transitions:
+    """``n`` random 1-D transitions of the toy's shape with some failures and goals."""
+    s = rng.uniform(-0.9, 0.9, (n, 1))
+    outcomes = np.full(n, nfq.CONTINUE)
+    which = rng.permutation(n)
+    outcomes[which[:failures]] = nfq.FAILURE
+    outcomes[which[failures : failures + goals]] = nfq.GOAL
+    s2 = np.clip(s + rng.choice([-0.15, 0.0, 0.15], (n, 1)), -1, 1)
+    s2[outcomes == nfq.FAILURE] = np.nan
+    costs = np.where(outcomes == nfq.GOAL, 0.0, 0.01)
+    return nfq.Transitions(s, rng.integers(3, size=n), costs, s2, outcomes)
+
+
+def _iteration_spec(seed: int, stored: int, new: int | None, gamma: float, scale: float):
+    """A case's inputs, rebuilt fresh for every run: a Q-function whose outputs ``scale``
+    (> 1 pushes targets above the sigmoid's range), stored data and a new episode (or None)."""
+
+    class Scaled(q_mlp.QFunction):
+        def all_actions(self, states):
+            return scale * super().all_actions(states)
+
+    rng = np.random.default_rng(seed)
+    q = Scaled(q_mlp.one_hot_actions(3), np.array([-1.0]), np.array([1.0]), (5,), seed=seed)
+    data = _transitions(rng, stored, 2, 1) if stored else nfq.Transitions.empty(1)
+    episode = None if new is None else _transitions(rng, new, 1, 1)
+    return q, data, episode, gamma
+
+
+def _run_iteration(answer, seed, stored, new, gamma, scale):
+    """Run ``answer`` with a fit that records its pattern set; returns what was stored and
+    every fit's (states, actions, targets)."""
+    q, data, episode, gamma = _iteration_spec(seed, stored, new, gamma, scale)
+    fits: list[tuple] = []
+
+    def fit(states, actions, targets):
+        fits.append(tuple(np.array(v, float) for v in (states, actions, targets)))
+
+    out = answer(q, data, episode, fit, gamma)
+    stored_rows = (len(out), np.asarray(out.states, float), np.asarray(out.actions, float))
+    return stored_rows, fits
+
+
+def _iteration_cases() -> list[Case]:
+    spec = [
+        (1, 6, 5, 1.0, 1.0, "stored data and a new episode"),
+        (2, 0, 7, 1.0, 1.0, "the first iteration: nothing stored yet"),
+        (3, 9, None, 1.0, 1.0, "an offline update (episode None)"),
+        (4, 5, 4, 0.9, 1.0, "γ = 0.9"),
+        (5, 6, 3, 1.0, 3.0, "targets above 1 (clipped)"),
+    ]
+    return [
+        Case(args[:5], _run_iteration(reference_nfq_iteration, *args[:5]), args[5]) for args in spec
+    ]
+
+
+def _same_iteration(received, expected) -> bool:
+    try:
+        (n, states, actions), fits = received
+        (e_n, e_states, e_actions), e_fits = expected
+        if n != e_n or not (
+            np.array_equal(states, e_states) and np.array_equal(actions, e_actions)
+        ):
+            return False
+        if len(fits) != len(e_fits):
+            return False
+        return all(
+            a.shape == b.shape and np.allclose(a, b, rtol=1e-6, atol=1e-9)
+            for got, want in zip(fits, e_fits, strict=True)
+            for a, b in zip(got, want, strict=True)
+        )
+    except (TypeError, ValueError):
+        return False
+
+
+def _iteration_wrong(forget=False, terminal_failure=False, no_clip=False, no_store=False):
+    def iteration(q, data, episode, fit, gamma):
+        new = data if episode is None else data.extend(episode)
+        rows = new if not forget or episode is None else episode
+        o = rows.outcomes
+        succ = np.where((o == nfq.FAILURE)[:, None], rows.states, rows.next_states)
+        y = rows.costs + gamma * q.all_actions(np.nan_to_num(succ)).min(axis=1)
+        y[o == nfq.GOAL] = rows.costs[o == nfq.GOAL]
+        if terminal_failure:
+            y[o == nfq.FAILURE] = rows.costs[o == nfq.FAILURE]
+        fit(rows.states, rows.actions, y if no_clip else np.clip(y, 0.0, 1.0))
+        return data if no_store else new
+
+    return iteration
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: reference_nfq_iteration,
+    wrong=[
+        lambda: _iteration_wrong(forget=True),  # fits on the new episode only: no reuse
+        lambda: _iteration_wrong(terminal_failure=True),  # failure ends at its step cost
+        lambda: _iteration_wrong(no_clip=True),  # targets outside the sigmoid's range
+        lambda: _iteration_wrong(no_store=True),  # the episode is never stored
+    ],
+)
+def check_nfq_iteration(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(q, data, episode, fit, gamma)`` → the stored transitions, after one call of
+    ``fit(states, actions, targets)`` on NFQ's pattern set."""
+    func = answer if not callable(answer) else (lambda *args: _run_iteration(answer, *args))
+    return grading.check_function(
+        "nfq_iteration", func, _iteration_cases(), _same_iteration, show_inputs=False, quiet=quiet
+    )
