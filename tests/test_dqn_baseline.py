@@ -7,7 +7,8 @@ import pytest
 import torch
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from course_lib.lr import dqn_baseline, short_range, success
+from course_lib.lr import dqn_baseline, dqn_protocol, short_range, success
+from course_lib.lr import results as lr_results
 from course_lib.lr.config import JacoConfig
 from course_lib.lr.env import direction_to_action
 from course_lib.reproduce import lr_dqn
@@ -105,9 +106,9 @@ def test_one_run_keeps_each_budget_and_evaluates_like_the_src(task, predictor):
 
 def test_nfq_budget_is_the_median_robot_time_over_nfq_s_seeds():
     summary = {"lr-src": {"figures": {"interaction_time_s": {"median": 981.05}}}}
-    assert lr_dqn.nfq_budget(summary) in (9810, 9811)
+    assert dqn_protocol.nfq_budget(summary) in (9810, 9811)
     summary["lr-src"]["figures"]["interaction_time_s"]["median"] = 1200.0
-    assert lr_dqn.nfq_budget(summary) == 12000
+    assert dqn_protocol.nfq_budget(summary) == 12000
 
 
 def test_bad_input_names_the_argument(task):
@@ -118,9 +119,9 @@ def test_bad_input_names_the_argument(task):
     with pytest.raises(ValueError, match="exploration_steps"):
         dqn_baseline.train_dqn(task[0], [10], seed=0, config=dqn_baseline.DQNConfig(20))
     with pytest.raises(ValueError, match="multiples"):
-        lr_dqn.DQNProtocol(multiples=(3, 1))
+        dqn_protocol.DQNProtocol(multiples=(3, 1))
     with pytest.raises(ValueError, match="budget"):
-        lr_dqn.DQNProtocol(budget=0)
+        dqn_protocol.DQNProtocol(budget=0)
     with pytest.raises(ValueError, match="high"):
         dqn_baseline.StateScaling(np.ones(2), np.ones(2), np.zeros(2), np.ones(2))
 
@@ -150,7 +151,7 @@ def test_summary_lists_budgets_a_seed_did_not_reach():
 
 
 def test_committed_summary_follows_from_its_seeds_records():
-    s = lr_dqn.load_summary()
+    s = lr_results.load_dqn_summary()
     for k, b in s["budgets"].items():
         assert b["transitions"] == int(k.removesuffix("x")) * s["nfq_budget_transitions"]
         for seed, run in s["seeds"].items():
@@ -168,9 +169,9 @@ def test_dqn_draws_its_own_stream_beside_lr_src_s():
     from course_lib.core import seeding
     from course_lib.reproduce import lr_src
 
-    streams = seeding.Streams(0, lr_dqn.STREAMS)
+    streams = seeding.Streams(0, dqn_protocol.STREAMS)
     assert streams.int_seed("dqn") not in {streams.int_seed(k) for k in lr_src.STREAMS}
-    assert {k: lr_dqn.STREAMS[k] for k in lr_src.STREAMS} == lr_src.STREAMS
+    assert {k: dqn_protocol.STREAMS[k] for k in lr_src.STREAMS} == lr_src.STREAMS
 
 
 def test_dqn_trains_in_the_src_s_cell_config():
@@ -190,16 +191,16 @@ def test_starts_in_goal_counts_the_starts_where_any_policy_grasps():
         def __call__(self, points):
             return 1.0 if np.ndim(points) == 1 else np.ones(len(points))
 
-    p = lr_dqn.DQNProtocol()
+    p = dqn_protocol.DQNProtocol()
     n = len(p.src.final_bowls) * p.src.final_starts
     with JacoCell(render_table=False) as cell:
         never, always = NoGoal(heights=HEIGHTS), Always(heights=HEIGHTS)
-        assert lr_dqn.starts_in_goal(cell, 0, never, p) == 0
-        assert lr_dqn.starts_in_goal(cell, 0, always, p) == n
+        assert dqn_protocol.starts_in_goal(cell, 0, never, p) == 0
+        assert dqn_protocol.starts_in_goal(cell, 0, always, p) == n
         sigma = success.load_predictor(short_range.PREDICTOR_PATH)
         sigma.heights = HEIGHTS
         by_hand = sum(
             sigma.grasp_now(cell.reset(tool_xyz=t, bowl_xy=b))
-            for t, b in lr_dqn.final_starts(cell, 0, p.src)
+            for t, b in dqn_protocol.final_starts(cell, 0, p.src)
         )
-        assert 0 < lr_dqn.starts_in_goal(cell, 0, sigma, p) == by_hand < n
+        assert 0 < dqn_protocol.starts_in_goal(cell, 0, sigma, p) == by_hand < n

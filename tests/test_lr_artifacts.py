@@ -10,17 +10,17 @@ import pytest
 import torch
 
 from course_lib.core import q_mlp, saved_policies
+from course_lib.lr import results as lr_results
 from course_lib.lr import short_range, success
 from course_lib.lr.env import action_to_direction
-from course_lib.reproduce import lr_src
 
 torch.set_num_threads(1)
 
 
 def test_artifacts_are_committed():
     for path in (
-        lr_src.RESULTS_FILE,
-        lr_src.TESTS_FILE,
+        lr_results.SRC_RESULTS,
+        lr_results.GRASP_TESTS,
         short_range.POLICY_PATH,
         short_range.PREDICTOR_PATH,
     ):
@@ -29,12 +29,12 @@ def test_artifacts_are_committed():
 
 @pytest.fixture(scope="module")
 def results():
-    return lr_src.load_results()
+    return lr_results.load_src()
 
 
 def test_predictor_reproduces_its_stored_heldout_figures(results):
     predictor = success.load_predictor(short_range.PREDICTOR_PATH)
-    train, held, meta = success.load_grasp_tests(lr_src.TESTS_FILE)
+    train, held, meta = success.load_grasp_tests(lr_results.GRASP_TESTS)
     figures = results["figures"]
     assert (
         len(train)
@@ -51,7 +51,7 @@ def test_predictor_reproduces_its_stored_heldout_figures(results):
 
 
 def test_stored_grasp_tests_give_the_same_labels(hand_cell):
-    train, _, _ = success.load_grasp_tests(lr_src.TESTS_FILE)
+    train, _, _ = success.load_grasp_tests(lr_results.GRASP_TESTS)
     picks = np.r_[np.flatnonzero(train.success)[:3], np.flatnonzero(~train.success)[:3]]
     for i in picks:
         obs = hand_cell.reset(tool_xyz=train.tool[i], bowl_xy=train.bowl[i])

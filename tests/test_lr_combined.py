@@ -5,8 +5,8 @@ import pytest
 
 from course_lib.core import seeding
 from course_lib.lr import attempts, combined, evaluation, handover, long_range
+from course_lib.lr import results as lr_results
 from course_lib.lr.cell import JacoCell
-from course_lib.reproduce import lr_combined as lrx
 
 
 @pytest.fixture(scope="module")
@@ -17,12 +17,12 @@ def cell():
 
 @pytest.fixture(scope="module")
 def saved():
-    return lrx.load_results()
+    return lr_results.load_combined()
 
 
 @pytest.fixture(scope="module")
 def model():
-    return long_range.LongRangeController.load(lrx.LRC_WEIGHTS)
+    return long_range.LongRangeController.load(lr_results.LRC_WEIGHTS)
 
 
 def test_committed_lrc_predicts_fresh_pairs(cell, model, saved):
@@ -36,7 +36,7 @@ def test_committed_lrc_predicts_fresh_pairs(cell, model, saved):
 def test_committed_artifacts_describe_themselves(model, saved):
     assert model.config == long_range.LRCConfig(seed=saved["seed"])
     assert model.metadata["command"] == saved["command"] and "mujoco" in saved["versions"]
-    with np.load(lrx.LRC_PAIRS) as f:
+    with np.load(lr_results.LRC_PAIRS) as f:
         assert len(f["table"]) == saved["headline"]["lrc_pairs"] == 758
     c = saved["combined"]["combined"]
     assert saved["headline"]["combined_success_rate"] == pytest.approx(c["successes"] / c["trials"])

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from course_lib.lr import combined, long_range, probes
+from course_lib.lr import results as lr_results
 from course_lib.lr.cell import JacoCell
-from course_lib.reproduce import lr_combined, lr_probes
+from course_lib.reproduce import lr_probes
 
 
 @pytest.fixture(scope="module")
@@ -17,7 +18,7 @@ def cell():
 
 @pytest.fixture(scope="module")
 def model():
-    return long_range.LongRangeController.load(lr_combined.LRC_WEIGHTS)
+    return long_range.LongRangeController.load(lr_results.LRC_WEIGHTS)
 
 
 def test_offset_lrc_shifts_then_clips(model):
@@ -79,7 +80,7 @@ def test_sign_test_counts_discordant_attempts_and_matches_the_closed_form():
 
 @pytest.fixture(scope="module")
 def saved():
-    return lr_probes.load_results()
+    return lr_results.load_probes()
 
 
 def test_committed_fig6_figures_follow_from_their_moves(saved):

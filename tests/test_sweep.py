@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from course_lib import cli, reproduce
+from course_lib.core import summary as sweep_summary
+from course_lib.core.headlines import HEADLINES, Headline
 from course_lib.reproduce import sweep
-from course_lib.reproduce.headlines import HEADLINES, Headline
 from course_lib.wh import protocol
 
 
@@ -45,10 +46,10 @@ def _exact_median_quantile(x: np.ndarray, q: float) -> float:
 
 def test_bootstrap_interval_of_the_median_matches_its_exact_distribution():
     x = np.array([0.91, 0.99, 0.95, 0.97, 0.62, 0.98, 0.96, 0.94, 1.0])
-    low, high = sweep.median_interval(x)
+    low, high = sweep_summary.median_interval(x)
     assert low == _exact_median_quantile(x, 0.025) and high == _exact_median_quantile(x, 0.975)
-    assert sweep.median_interval([0.5]) is None
-    assert sweep.median_interval([0.5, 0.5, 0.5]) == (0.5, 0.5)
+    assert sweep_summary.median_interval([0.5]) is None
+    assert sweep_summary.median_interval([0.5, 0.5, 0.5]) == (0.5, 0.5)
 
 
 def _result(seed, image=None, converged=None, error=None):
@@ -75,7 +76,7 @@ def test_aggregate_of_hand_made_seeds_reports_the_failed_one():
     conv = wh["figures"]["converged_fraction"]
     assert (conv["n"], conv["median"], conv["min"]) == (4, 1.0, 0.95)
     assert set(wh["figures"]) == {h.path for h in HEADLINES["wh"]}
-    text = sweep.quote("wh", "image_error_px_mean", summary=agg["sections"])
+    text = sweep_summary.quote("wh", "image_error_px_mean", summary=agg["sections"])
     assert text == "0.24 (median of 3 seeds, 1 failed, 0.2–0.3)"
 
 
@@ -86,13 +87,14 @@ def test_report_and_summary_files(tmp_path):
     assert (tmp_path / "figures" / "sweep_wh_wh.png").exists()
     path = sweep.update_summary(agg, tmp_path / "committed.json")
     assert (
-        sweep.load_summary(path)["wh"]["command"] == "python -m course_lib reproduce wh --seeds 0,1"
+        sweep_summary.load_summary(path)["wh"]["command"]
+        == "python -m course_lib reproduce wh --seeds 0,1"
     )
     sweep.update_summary(sweep.aggregate("mapping", [], None, ray_cpus=5), path)  # wh is kept
-    assert set(sweep.load_summary(path)) == {"wh", "mapping"}
-    assert sweep.load_summary(path)["mapping"]["command"].endswith(" --ray-cpus 5")
+    assert set(sweep_summary.load_summary(path)) == {"wh", "mapping"}
+    assert sweep_summary.load_summary(path)["mapping"]["command"].endswith(" --ray-cpus 5")
     with pytest.raises(FileNotFoundError, match="--seeds"):
-        sweep.load_summary(tmp_path / "none.json")
+        sweep_summary.load_summary(tmp_path / "none.json")
 
 
 def test_ray_cpus_is_checked_before_ray_starts(tmp_path, capsys):

@@ -1,7 +1,8 @@
 import pytest
 
-from course_lib.reproduce import sweep, targets
-from course_lib.reproduce.headlines import HEADLINES
+from course_lib.core import summary as sweep_summary
+from course_lib.core import targets
+from course_lib.core.headlines import HEADLINES
 
 
 def _summary(values: dict[str, dict[int, float | None]], failed=(), seeds=(0, 1, 2, 3)):
@@ -62,6 +63,6 @@ def test_targets_refuse_what_they_cannot_check():
 
 
 def test_the_committed_summary_has_a_verdict_for_every_target():
-    summary = sweep.load_summary()
+    summary = sweep_summary.load_summary()
     rows = targets.table(["wh", "lr-src", "lr-combined"], summary)
     assert len(rows) == sum(len(targets.TARGETS[s]) for s in ("wh", "lr-src", "lr-combined"))

@@ -10,6 +10,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from course_lib.core.papers import LR, WH
+
 
 @dataclass(frozen=True)
 class Headline:
@@ -77,8 +79,12 @@ HEADLINES: dict[str, tuple[Headline, ...]] = {
         Headline("outside_goal_eq5_lost_rate", "goal outside the data: lost by eq. 5"),
     ),
     "wh": (
-        Headline("image_error_px_mean", "mean image error after 50 steps (px)", 0.37),
-        Headline("range_error_mm_mean", "mean range error after 50 steps (mm)", 0.08),
+        Headline(
+            "image_error_px_mean", "mean image error after 50 steps (px)", WH["image_error_px"]
+        ),
+        Headline(
+            "range_error_mm_mean", "mean range error after 50 steps (mm)", WH["range_error_mm"]
+        ),
         Headline("converged_fraction", "starts converged", 1.0),
         Headline("train_rms_percent", "training RMS error (% of max)", 4.0),
         Headline("test_rms_percent", "held-out RMS error (% of max)"),
@@ -108,10 +114,16 @@ HEADLINES: dict[str, tuple[Headline, ...]] = {
         Headline("dqn_steps_per_cpu_s", "DQN transitions per CPU second"),
     ),
     "lr-combined": (
-        Headline("lrc_max_hand_distance", "LRC: worst hand-image distance after the move", 0.8006),
+        Headline(
+            "lrc_max_hand_distance",
+            "LRC: worst hand-image distance after the move",
+            LR["lrc_max_hand_distance"],
+        ),
         Headline("lrc_fraction_below_0_9", "LRC: grid positions below 0.9", 1.0),
         Headline("combined_success_rate", "combined success rate"),
-        Headline("combined_mean_time_s", "combined mean time per grasp (s)", 4.06),
+        Headline(
+            "combined_mean_time_s", "combined mean time per grasp (s)", LR["combined_mean_time_s"]
+        ),
         Headline("pursuit_success_rate_r10cm", "pursuit success at r = 10 cm"),
         Headline("robust_max_camera_error_deg", "largest camera error with ≥ 95 % success", 3.5),
         Headline(
@@ -125,7 +137,9 @@ HEADLINES: dict[str, tuple[Headline, ...]] = {
     ),
     "lr-probes": (
         Headline(
-            "fig6_max_by_bias_cm/0", "Fig. 6 probe grid: worst distance, unbiased LRC", 0.8006
+            "fig6_max_by_bias_cm/0",
+            "Fig. 6 probe grid: worst distance, unbiased LRC",
+            LR["lrc_max_hand_distance"],
         ),
         Headline("fig6_max_by_bias_cm/8", "Fig. 6: worst distance, LRC biased 8 cm"),
         Headline("fig6_below_0_9_by_bias_cm/16", "Fig. 6: positions below 0.9, LRC biased 16 cm"),

@@ -1,6 +1,6 @@
 """The course's targets for the papers' figures, checked seed by seed on a sweep summary.
 
-A target is a bound on one headline figure (:mod:`course_lib.reproduce.headlines`) that every
+A target is a bound on one headline figure (:mod:`course_lib.core.headlines`) that every
 seed must meet, or a bound on the median over the seeds. The bounds are the papers' numbers
 where the papers give one (WH Table II; LR §VI-D, Fig. 5, Fig. 6, §VIII-B) and the course's
 own bar elsewhere. A seed without a value fails its target: for the camera error, "no error
@@ -12,6 +12,8 @@ from __future__ import annotations
 import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+
+from course_lib.core.papers import LR, WH
 
 _OPS = {">=": operator.ge, "<=": operator.le}
 
@@ -41,8 +43,12 @@ class Target:
 
 TARGETS: dict[str, tuple[Target, ...]] = {
     "wh": (
-        Target("image_error_px_mean", "<=", 0.37, "WH: image error after 50 steps (px)"),
-        Target("range_error_mm_mean", "<=", 0.08, "WH: range error after 50 steps (mm)"),
+        Target(
+            "image_error_px_mean", "<=", WH["image_error_px"], "WH: image error after 50 steps (px)"
+        ),
+        Target(
+            "range_error_mm_mean", "<=", WH["range_error_mm"], "WH: range error after 50 steps (mm)"
+        ),
         Target("converged_fraction", ">=", 0.95, "WH: starts converged"),
     ),
     "lr-src": (
@@ -55,12 +61,15 @@ TARGETS: dict[str, tuple[Target, ...]] = {
         Target("combined_success_rate", ">=", 0.95, "combined success rate"),
         Target("pursuit_success_rate_r10cm", ">=", 0.9, "pursuit success at r = 10 cm"),
         Target(
-            "robust_max_camera_error_deg", ">=", 3.5, "largest camera error, ≥ 95 % success (°)"
+            "robust_max_camera_error_deg",
+            ">=",
+            LR["robust_max_camera_error_deg"],
+            "largest camera error, ≥ 95 % success (°)",
         ),
         Target(
             "robust_max_camera_error_deg_activation",
             ">=",
-            3.5,
+            LR["robust_max_camera_error_deg"],
             "largest camera error, ≥ 95 % SRC activation (°)",
         ),
         Target("lrc_fraction_below_0_9", ">=", 1.0, "LRC: grid positions below 0.9"),
@@ -95,7 +104,7 @@ class Verdict:
 
 def verdicts(section: str, summary: Mapping) -> list[Verdict]:
     """Every target of ``section`` against the section's entry of a sweep summary
-    (:func:`course_lib.reproduce.sweep.load_summary`)."""
+    (:func:`course_lib.core.summary.load_summary`)."""
     if section not in TARGETS:
         raise ValueError(f"section: no targets for {section!r}; choose from {sorted(TARGETS)}")
     entry = summary[section]

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from course_lib.core import paths
-from course_lib.reproduce import sweep
+from course_lib.core.summary import load_summary
 
 BEGIN = "<!-- headline figures: written by `python -m course_lib readme`; do not edit -->"
 END = "<!-- end of headline figures -->"
@@ -90,7 +90,7 @@ def update(readme: Path | None = None, check: bool = False) -> bool:
     """Rewrite (or with ``check`` only compare) the README's block; True if it was up to date."""
     path = Path(readme) if readme else paths.checkout_root() / "README.md"
     text = path.read_text()
-    new = render(text, sweep.load_summary())
+    new = render(text, load_summary())
     if new == text:
         return True
     if not check:

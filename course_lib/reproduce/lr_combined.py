@@ -30,30 +30,20 @@ from dataclasses import asdict
 
 import numpy as np
 
-from course_lib.core import artifacts, paths
+from course_lib.core import artifacts, papers
 from course_lib.lr import long_range
-from course_lib.lr.activation import ACTIVATION
 from course_lib.lr.evaluation import (
     EvaluationProtocol,
     combined_experiments,
     train_and_evaluate_lrc,
 )
+from course_lib.lr.figures import figure_fig6, figure_pursuit, figure_robustness, figure_times
 from course_lib.lr.handover import ShortRange, short_range
+from course_lib.lr.results import COMBINED_COMMAND as COMMAND
+from course_lib.lr.results import COMBINED_RESULTS as RESULTS
+from course_lib.lr.results import LRC_PAIRS, LRC_WEIGHTS
 
-LRC_WEIGHTS = paths.DATA / "lrc_weights.npz"
-LRC_PAIRS = paths.DATA / "lrc_pairs.npz"
-RESULTS = paths.DATA / "lr_combined_results.json"
-COMMAND = "python -m course_lib reproduce lr-combined"
 PACKAGES = ("numpy", "torch", "mujoco", "course_lib")  # whose versions the artifacts record
-
-PAPER = {
-    "lrc_pairs": 758,
-    "lrc_max_hand_distance": 0.8006,  # LR Fig. 6: the peak of the distribution
-    "combined_mean_time_s": 4.06,  # LR §VIII
-    "human_mean_time_s": 4.35,  # LR §VIII: a human with a three-axis joystick
-    "pursuit_radius_m": 0.10,  # LR §VIII-A, 2.1 cm/s
-    "robust_max_camera_error_deg": 3.5,  # LR §VIII-B
-}
 
 
 def headline(lrc_res: dict, comb: dict, short: ShortRange, seconds: float) -> dict:
@@ -95,109 +85,6 @@ def _round(x: float | None, nd: int = 3) -> float | None:
     return None if x is None else round(float(x), nd)
 
 
-# ---------------------------------------------------------------- figures
-
-
-def figure_fig6(lrc_res: dict):
-    """LR Fig. 6 recreated: max_i |ι_i^H| after the LRC move over the object grid; histogram."""
-    import matplotlib.pyplot as plt
-
-    xy = np.asarray(lrc_res["grid_bowl_xy"])
-    d = np.array([np.nan if v is None else v for v in lrc_res["hand_distance"]])
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.6), gridspec_kw={"width_ratios": [1.6, 1]})
-    sc = ax.scatter(
-        100 * xy[:, 0], 100 * xy[:, 1], c=d, cmap="viridis", vmin=0, vmax=1, s=90, marker="s"
-    )
-    lost = ~np.isfinite(d)
-    if lost.any():
-        ax.scatter(
-            100 * xy[lost, 0], 100 * xy[lost, 1], marker="x", c="r", s=60, label="not visible"
-        )
-        ax.legend(loc="upper right", fontsize=8)
-    fig.colorbar(sc, ax=ax, label=r"$\max_i |\iota_i^H|$ after the LRC move")
-    ax.set(xlabel="object x (cm, long side)", ylabel="object y (cm)", aspect="equal")
-    ax.set_title("(a) distance from the hand-image centre", fontsize=10)
-    bx.hist(d[np.isfinite(d)], bins=np.linspace(0, 1, 21), color="0.4")
-    bx.axvline(ACTIVATION, color="r", ls="--", label=f"activation limit {ACTIVATION}")
-    bx.axvline(PAPER["lrc_max_hand_distance"], color="C1", ls=":", label="paper's peak 0.8006")
-    bx.set(xlabel=r"$\max_i |\iota_i^H|$", ylabel="object positions")
-    bx.set_title("(b) histogram", fontsize=10)
-    bx.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
-
-
-def figure_times(comb: dict):
-    """Time from first motion to finger closure: combined system, oracle, the paper's figures."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.4))
-    bins = np.linspace(
-        0, max([*comb["combined"]["times_s"], *comb["oracle"]["times_s"], 6.0]) + 0.5, 30
-    ).tolist()
-    ax.hist(comb["combined"]["times_s"], bins=bins, alpha=0.7, label="combined (LRC → SRC)")
-    ax.hist(comb["oracle"]["times_s"], bins=bins, alpha=0.7, label="oracle (true position)")
-    ax.axvline(PAPER["combined_mean_time_s"], color="k", ls="--", label="paper 4.06 s")
-    ax.axvline(PAPER["human_mean_time_s"], color="k", ls=":", label="human, joystick 4.35 s")
-    ax.set(xlabel="time from first motion to finger closure (simulated s)", ylabel="grasps")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
-
-
-def rate_plot(ax, keys: list[str], summaries: list[dict], scale: float = 1.0) -> None:
-    """Success rate per setting (``keys`` as numbers × ``scale``) with 95 % Wilson intervals."""
-    x = np.array([float(k) for k in keys]) * scale
-    rate = np.array([s["success_rate"] for s in summaries])
-    ci = np.array([s["success_ci95"] for s in summaries])
-    ax.errorbar(x, rate, yerr=[rate - ci[:, 0], ci[:, 1] - rate], marker="o", capsize=3)
-    ax.axhline(0.95, color="r", ls="--", lw=1, label="95 %")
-    ax.set_ylim(-0.02, 1.05)
-    ax.set_ylabel("success rate (95 % Wilson CI)")
-
-
-def figure_pursuit(comb: dict):
-    """Success rate per turntable radius (LR §VIII-A, Fig. 7's setting)."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 3.4))
-    keys = list(comb["pursuit"])
-    rate_plot(ax, keys, [comb["pursuit"][k] for k in keys], scale=100)
-    ax.set_xlabel("turntable radius (cm); 10 cm ≈ 2.1 cm/s")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
-
-
-def figure_robustness(comb: dict):
-    """Success rate per table-camera rotation and per image-noise level (LR §VIII-B)."""
-    import matplotlib.pyplot as plt
-
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 3.4))
-    keys = list(comb["robust"])
-    rate_plot(ax, keys, [comb["robust"][k] for k in keys])
-    x = [float(k) for k in keys]
-    ax.plot(
-        x, [comb["robust"][k]["activation_rate"] for k in keys], "s--", ms=4, label="SRC activated"
-    )
-    ax.axvline(PAPER["robust_max_camera_error_deg"], color="C1", ls=":", label="paper: 3.5°")
-    ax.set_xlabel("table-camera rotation after training (°, 8 directions)")
-    ax.legend(fontsize=8)
-    keys = list(comb["noise"])
-    rate_plot(bx, keys, [comb["noise"][k] for k in keys])
-    bx.set_xlabel("image noise σ (normalised image units, both cameras)")
-    fig.tight_layout()
-    return fig
-
-
-# ---------------------------------------------------------------- the section
-
-
-def load_results() -> dict:
-    """The committed results of the last full run (:data:`RESULTS`)."""
-    return json.loads(RESULTS.read_text())
-
-
 def run(
     seed: int,
     report,
@@ -230,7 +117,7 @@ def run(
     )
     results = {
         "headline": figures,
-        "paper": PAPER,
+        "paper": papers.LR,
         "protocol": asdict(protocol),
         "lrc": lrc_res,
         "combined": comb,
@@ -251,7 +138,7 @@ def run(
     report.table(
         ["figure", "paper", "ours"],
         [
-            ["LRC training pairs", 758, figures["lrc_pairs"]],
+            ["LRC training pairs", papers.LR["lrc_pairs"], figures["lrc_pairs"]],
             [
                 "LRC held-out median error (cm)",
                 "–",
@@ -264,7 +151,7 @@ def run(
             ],
             [
                 "max_i \\|ι_i^H\\| after the LRC move, worst of the grid",
-                "0.8006 (peak)",
+                f"{papers.LR['lrc_max_hand_distance']} (peak)",
                 figures["lrc_max_hand_distance"],
             ],
             ["fraction of grid positions below 0.9", "1.0", figures["lrc_fraction_below_0_9"]],
@@ -278,8 +165,12 @@ def run(
                 "–",
                 figures["combined_success_rate_immediate_handover"],
             ],
-            ["combined mean time to finger closure (s)", 4.06, figures["combined_mean_time_s"]],
-            ["human with joystick (s)", 4.35, "–"],
+            [
+                "combined mean time to finger closure (s)",
+                papers.LR["combined_mean_time_s"],
+                figures["combined_mean_time_s"],
+            ],
+            ["human with joystick (s)", papers.LR["human_mean_time_s"], "–"],
             ["oracle (true position) mean time (s)", "–", figures["oracle_mean_time_s"]],
             [
                 "pursuit success at r = 10 cm (2.1 cm/s)",
@@ -288,12 +179,12 @@ def run(
             ],
             [
                 f"largest camera error with ≥ 95 % success (°, tested 0–{top:g})",
-                3.5,
+                papers.LR["robust_max_camera_error_deg"],
                 figures["robust_max_camera_error_deg"],
             ],
             [
                 f"largest camera error with ≥ 95 % SRC activation (°, tested 0–{top:g})",
-                3.5,
+                papers.LR["robust_max_camera_error_deg"],
                 figures["robust_max_camera_error_deg_activation"],
             ],
             ["success under image noise", "compensated", noise],
@@ -305,7 +196,12 @@ def run(
         "fig6",
         "LR Fig. 6 recreated: the object's distance from the hand-image centre after the LRC move",
     )
-    report.figure(figure_times(comb), "times", "Time per grasp (LR §VIII: 4.06 s; human 4.35 s)")
+    report.figure(
+        figure_times(comb),
+        "times",
+        f"Time per grasp (LR §VIII: {papers.LR['combined_mean_time_s']} s; "
+        f"human {papers.LR['human_mean_time_s']} s)",
+    )
     report.figure(figure_pursuit(comb), "pursuit", "Pursuit of a bowl on a turntable (LR §VIII-A)")
     report.figure(
         figure_robustness(comb), "robustness", "Table-camera rotation and image noise (LR §VIII-B)"

@@ -26,7 +26,6 @@ import json
 import logging
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,74 +33,23 @@ import numpy as np
 import stable_baselines3
 import torch
 
-from course_lib.core import paths, seeding, validate
+from course_lib.core import seeding
 from course_lib.core.progress import bar
+from course_lib.core.summary import load_summary
+from course_lib.core.summary import summarise as summarise_seeds
 from course_lib.lr import dqn_baseline, short_range, src_protocol, success
 from course_lib.lr.cell import JacoCell, JacoConfig
+from course_lib.lr.dqn_protocol import (
+    STREAMS,
+    DQNProtocol,
+    final_starts,
+    nfq_budget,
+)
+from course_lib.lr.results import DQN_SUMMARY as SUMMARY
 from course_lib.reproduce import sweep
 from course_lib.reproduce.report import Report
 
 LOG = logging.getLogger(__name__)
-
-# lr-src's streams (the same σ and evaluation starts at the same seed) and DQN's own
-STREAMS = {**src_protocol.STREAMS, "dqn": max(src_protocol.STREAMS.values()) + 1}
-
-
-def nfq_budget(summary: dict | None = None) -> int:
-    """NFQ's budget in transitions: the median robot time of its training over the committed
-    ``lr-src`` sweep's seeds, over the 100 ms control period."""
-    figure = (summary or sweep.load_summary())["lr-src"]["figures"]["interaction_time_s"]
-    if figure["median"] is None:
-        raise ValueError("the lr-src sweep summary holds no robot time of NFQ's training")
-    return round(figure["median"] / JacoConfig().control_period)
-
-
-@dataclass(frozen=True)
-class DQNProtocol:
-    """The comparison's sizes: NFQ's budget, its multiples, and lr-src's protocol for σ, the
-    height gate and the evaluation starts."""
-
-    budget: int | None = None  # transitions; None: NFQ's (:func:`nfq_budget`)
-    multiples: tuple[int, ...] = (1, 3, 10)  # budgets evaluated, in multiples of NFQ's
-    src: src_protocol.SRCProtocol = src_protocol.SRCProtocol()
-    # ε's schedule in multiples of NFQ's budget: SB3's default 10 % of a run of NFQ's budget, so
-    # that the run up to 1× is SB3's default run at NFQ's budget
-    exploration: float = 0.1
-    # False: the committed σ (lr_predictor.npz, the cost Chapter 06's SRC learned on); True: σ
-    # trained as lr-src trains it at this seed (389 more grasp tests)
-    retrain_predictor: bool = False
-    threads: int = 1
-
-    def __post_init__(self) -> None:
-        if self.budget is not None:
-            validate.count(self.budget, "budget", low=1)
-        validate.counts(self.multiples, "multiples", low=1)
-        if not self.multiples or list(self.multiples) != sorted(set(self.multiples)):
-            raise ValueError(f"multiples must be increasing, got {self.multiples}")
-        validate.real(self.exploration, "exploration", low=0.0, high=1.0, open_low=True)
-        validate.count(self.threads, "threads", low=1)
-
-
-def final_starts(cell: JacoCell, seed: int, p: src_protocol.SRCProtocol) -> list:
-    """The starts of ``lr-src``'s success figure at ``seed``: its "final starts" stream,
-    ``final_starts`` per bowl position of ``final_bowls``."""
-    rng = seeding.Streams(seed, STREAMS).rng("final starts")
-    return [
-        (t, (x, 0.0))
-        for x in p.final_bowls
-        for t in short_range.start_poses(cell, (x, 0.0), p.final_starts, rng)
-    ]
-
-
-def starts_in_goal(
-    cell: JacoCell, seed: int, predictor: success.SuccessPredictor, p: DQNProtocol = DQNProtocol()
-) -> int:
-    """How many of :func:`final_starts` are goals already (σ ≥ θ at σ's heights): any policy,
-    even one that never moves, grasps there — the floor of the success figure."""
-    return sum(
-        predictor.grasp_now(cell.reset(tool_xyz=t, bowl_xy=b))
-        for t, b in final_starts(cell, seed, p.src)
-    )
 
 
 def _key(multiple: int) -> str:
@@ -135,7 +83,7 @@ def _figure(report: Report, figures: dict, nfq: dict | None) -> None:
 def _nfq_points(summary: dict | None) -> dict | None:
     """NFQ's per-seed (robot time, success) from the committed lr-src sweep, if there is one."""
     try:
-        s = (summary or sweep.load_summary())["lr-src"]["figures"]
+        s = (summary or load_summary())["lr-src"]["figures"]
     except (FileNotFoundError, KeyError):
         return None
     seeds = [k for k, v in s["src_success_rate"]["values"].items() if v is not None]
@@ -263,8 +211,6 @@ def _save(report: Report, figures: dict) -> None:
 
 # ---------------------------------------------------------------- the committed summary
 
-SUMMARY = paths.DATA / "lr_dqn_summary.json"
-
 
 def summarise(results: Sequence[dict], command: str) -> dict:
     """Per-seed results files (``lr_dqn_results.json``) → success per budget over the seeds
@@ -285,7 +231,7 @@ def summarise(results: Sequence[dict], command: str) -> dict:
             for k, n in budgets.items()
         },
         "success_rate": {
-            k: sweep.summarise({s: r["success_rate"].get(k) for s, r in seeds.items()})
+            k: summarise_seeds({s: r["success_rate"].get(k) for s, r in seeds.items()})
             for k in budgets
         },
         "not_reached": {
@@ -300,8 +246,3 @@ def write_summary(folders: Sequence[str | Path], command: str, path: Path = SUMM
     results = [json.loads((Path(f) / "artifacts" / RESULTS).read_text()) for f in folders]
     path.write_text(json.dumps(summarise(results, command), indent=1) + "\n")
     return path
-
-
-def load_summary(path: Path = SUMMARY) -> dict:
-    """The committed comparison over seeds (written by :func:`write_summary`)."""
-    return json.loads(Path(path).read_text())

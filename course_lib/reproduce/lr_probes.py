@@ -10,12 +10,11 @@ import time
 from dataclasses import asdict
 from typing import Any
 
-import numpy as np
-
-from course_lib.core import artifacts, paths, seeding
+from course_lib.core import artifacts, papers, seeding
 from course_lib.lr import handover, long_range
 from course_lib.lr.activation import ACTIVATION
 from course_lib.lr.evaluation import heldout_pairs
+from course_lib.lr.figures import figure_fig6_probes, figure_handover
 from course_lib.lr.probes import (
     CONDITIONS,
     MODES,
@@ -27,10 +26,9 @@ from course_lib.lr.probes import (
     fig6_probes,
     handover_probe,
 )
-from course_lib.reproduce import lr_combined
-
-RESULTS = paths.DATA / "lr_probes.json"
-COMMAND = "python -m course_lib reproduce lr-probes"
+from course_lib.lr.results import PROBES_COMMAND as COMMAND
+from course_lib.lr.results import PROBES_RESULTS as RESULTS
+from course_lib.reproduce.lr_combined import PACKAGES
 
 
 def headline(fig6: dict, hand: dict, seconds: float) -> dict:
@@ -71,67 +69,6 @@ def _range_row(v: dict) -> list:
     return [v["positions"], *(_r(v[k], 3) for k in ("min", "median", "max", "fraction_below_0_9"))]
 
 
-# ---------------------------------------------------------------- figures
-
-
-def figure_fig6_probes(fig6: dict):
-    """Fig. 6's range (min–max, median) against the LRC's bias and against its training pairs."""
-    import matplotlib.pyplot as plt
-
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 3.6))
-    for axis, key, scale, label in [
-        (ax, "bias_cm", 1.0, "injected LRC bias (cm, 8 fixed directions)"),
-        (bx, "train_pairs", 1.0, "LRC training pairs (random subsets of the sweep)"),
-    ]:
-        items = fig6[key]
-        x = np.array([float(k) for k in items]) * scale
-        med = np.array([v["median"] for v in items.values()])
-        lo = np.array([v["min"] for v in items.values()])
-        hi = np.array([np.inf if v["max"] is None else v["max"] for v in items.values()])
-        hi_plot = np.minimum(hi, 1.2)
-        axis.errorbar(
-            x, med, yerr=[med - lo, hi_plot - med], fmt="o", capsize=4, label="median, min–max"
-        )
-        axis.axhline(ACTIVATION, color="r", ls="--", label=f"activation limit {ACTIVATION}")
-        axis.axhline(
-            lr_combined.PAPER["lrc_max_hand_distance"], color="C1", ls=":", label="LR's peak 0.8006"
-        )
-        axis.set(xlabel=label, ylabel=r"$\max_i |\iota_i^H|$ after the LRC move", ylim=(0, 1.25))
-        if key == "train_pairs":
-            axis.set_xscale("log")
-    ax.legend(fontsize=8, loc="upper left")
-    fig.tight_layout()
-    return fig
-
-
-def figure_handover(hand: dict):
-    """Success (pooled, Wilson 95 %) of the two hand-over rules per condition."""
-    import matplotlib.pyplot as plt
-
-    pooled = hand["pooled"]
-    fig, ax = plt.subplots(figsize=(6.5, 3.4))
-    for j, mode in enumerate(MODES):
-        rate = np.array([pooled[c][mode]["success_rate"] for c in CONDITIONS])
-        ci = np.array([pooled[c][mode]["success_ci95"] for c in CONDITIONS])
-        x = np.arange(len(CONDITIONS)) + (j - 0.5) * 0.2
-        ax.errorbar(
-            x, rate, yerr=[rate - ci[:, 0], ci[:, 1] - rate], fmt="o", capsize=4, label=mode
-        )
-    ax.set_xticks(range(len(CONDITIONS)), CONDITIONS)
-    ax.set(ylabel="success rate (95 % Wilson CI)", ylim=(0, 1.05))
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
-
-
-# ---------------------------------------------------------------- the section
-
-
-def load_results() -> dict:
-    """The committed results (:data:`RESULTS`)."""
-    return json.loads(RESULTS.read_text())
-
-
 def run(seed: int, report, protocol: ProbeProtocol | None = None) -> dict:
     """Both probes (``protocol``: reduced in tests); writes :data:`RESULTS`' name."""
     import torch
@@ -170,7 +107,7 @@ def run(seed: int, report, protocol: ProbeProtocol | None = None) -> dict:
         "short_range": short.kind,
         "short_range_sha256": short.files,
         "seconds": {"total": seconds, "fig6": t_fig6, "handover": t_hand},
-        **artifacts.provenance(seed, COMMAND, *lr_combined.PACKAGES),
+        **artifacts.provenance(seed, COMMAND, *PACKAGES),
     }
     report.artifact(RESULTS.name).write_text(json.dumps(results, indent=1) + "\n")
 
@@ -194,7 +131,8 @@ def run(seed: int, report, protocol: ProbeProtocol | None = None) -> dict:
             ]
             for k, v in fig6["train_pairs"].items()
         ],
-        caption="LR Fig. 6 (max_i |ι_i^H| after the LRC move; LR: peak 0.8006, all < 0.9)",
+        caption=f"LR Fig. 6 (max_i |ι_i^H| after the LRC move; LR: peak "
+        f"{papers.LR['lrc_max_hand_distance']}, all < {ACTIVATION})",
     )
     rows: list[list[Any]] = []
     for c in CONDITIONS:

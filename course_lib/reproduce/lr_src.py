@@ -16,9 +16,12 @@ import time
 import numpy as np
 import torch
 
-from course_lib.core import artifacts, nfq, paths, q_mlp, saved_policies, seeding
+from course_lib.core import artifacts, nfq, papers, q_mlp, saved_policies, seeding
 from course_lib.lr import short_range, success
 from course_lib.lr.cell import JacoCell
+from course_lib.lr.results import GRASP_TESTS as TESTS_FILE
+from course_lib.lr.results import SRC_COMMAND as COMMAND
+from course_lib.lr.results import SRC_RESULTS as RESULTS_FILE
 from course_lib.lr.src_protocol import (
     STREAMS,
     SRCProtocol,
@@ -31,10 +34,6 @@ from course_lib.lr.src_protocol import (
     train_predictor,
 )
 from course_lib.reproduce.report import Report
-
-COMMAND = "python -m course_lib reproduce lr-src"
-TESTS_FILE = paths.DATA / "lr_grasp_tests.npz"
-RESULTS_FILE = paths.DATA / "lr_src_results.json"
 
 
 def versions(seed: int) -> dict:
@@ -233,21 +232,20 @@ signal) counted only at tool heights {gate(p) or "any"} m. Time: predictor
     report.table(
         ["figure", "ours", "LR"],
         [
-            ("grasp tests for σ", figures["predictor_samples"], 189),
+            ("grasp tests for σ", figures["predictor_samples"], papers.LR["grasp_tests"]),
             ("held-out accuracy", figures["predictor_heldout_accuracy"], "–"),
             ("precision of σ ≥ 0.95", figures["predictor_precision_at_threshold"], "–"),
             ("policies grasping from all 10 starts", figures["policies_all_success"], "3 of 10"),
             ("SRC success rate (activation area)", figures["src_success_rate"], "all starts"),
             ("… with LR's choice of one policy", figures["src_success_rate_best_policy"], "–"),
-            ("robot time in training (s)", figures["interaction_time_s"], "35 min"),
+            (
+                "robot time in training (s)",
+                figures["interaction_time_s"],
+                f"{papers.LR['src_robot_time_min']:g} min",
+            ),
         ],
         caption="Headline figures beside LR §VI-D's",
     )
     cell.close()
     env.close()
     return figures
-
-
-def load_results(path=RESULTS_FILE) -> dict:
-    """The committed results of ``reproduce lr-src`` (figures, tables, maps, trajectories)."""
-    return json.loads(path.read_text())

@@ -7,18 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from course_lib.core import paths
-
-
-def _cell(x: Any) -> str:
-    if isinstance(x, float):
-        return f"{x:.4g}"
-    return str(x)
-
-
-def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    lines += ["| " + " | ".join(_cell(x) for x in row) + " |" for row in rows]
-    return "\n".join(lines)
+from course_lib.core.markdown import markdown_table
 
 
 class Report:

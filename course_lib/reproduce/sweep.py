@@ -33,13 +33,12 @@ from typing import Any
 
 import numpy as np
 
-from course_lib.core import parallel, paths
+from course_lib.core import parallel
+from course_lib.core.headlines import headlines
 from course_lib.core.progress import bar
-from course_lib.reproduce.headlines import headlines
+from course_lib.core.summary import SUMMARY, load_summary, summarise
 
 LOG = logging.getLogger(__name__)
-SUMMARY = paths.DATA / "sweep_summary.json"
-BOOTSTRAP_RESAMPLES = 9999
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -253,37 +252,6 @@ def run_sections(
 # ---------------------------------------------------------------- aggregate
 
 
-def median_interval(values: Sequence[float], seed: int = 0) -> tuple[float, float] | None:
-    """95 % percentile-bootstrap interval of the median (SciPy); None for fewer than 2 values."""
-    from scipy import stats
-
-    x = np.asarray(values, float)
-    if x.size < 2:
-        return None
-    if np.all(x == x[0]):
-        return float(x[0]), float(x[0])
-    res = stats.bootstrap(
-        (x,), np.median, n_resamples=BOOTSTRAP_RESAMPLES, method="percentile",
-        rng=np.random.default_rng(seed),
-    )  # fmt: skip
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
-
-
-def summarise(values: Mapping[Any, float | None]) -> dict:
-    """Median, min, max and the bootstrap interval of per-seed values (None: missing)."""
-    got = {s: v for s, v in values.items() if v is not None}
-    x = list(got.values())
-    ci = median_interval(x)
-    return {
-        "values": {str(s): v for s, v in values.items()},
-        "n": len(x),
-        "median": float(np.median(x)) if x else None,
-        "min": float(min(x)) if x else None,
-        "max": float(max(x)) if x else None,
-        "ci95": list(ci) if ci else None,
-    }
-
-
 def aggregate(
     target: str,
     results: Sequence[SectionResult],
@@ -454,29 +422,3 @@ def update_summary(aggregate_: dict, path: Path = SUMMARY) -> Path:
         }
     path.write_text(json.dumps(dict(sorted(old.items())), indent=1) + "\n")
     return path
-
-
-def load_summary(path: Path = SUMMARY) -> dict:
-    """The committed sweep summary: {section: {seeds, failed, figures, processor, ...}}."""
-    if not Path(path).exists():
-        raise FileNotFoundError(
-            f"{path} not found: run `python -m course_lib reproduce SECTION --seeds 0-4 "
-            "--update-artifacts`"
-        )
-    return json.loads(Path(path).read_text())
-
-
-def quote(section: str, figure: str, digits: int = 3, summary: dict | None = None) -> str:
-    """A headline figure as the chapters print it: ``0.99 (median of 5 seeds, 0.96–1.00)``."""
-    s = (summary or load_summary())[section]
-    if figure not in s["figures"]:
-        raise ValueError(f"figure: {figure!r} is not a headline of {section}: {list(s['figures'])}")
-    f = s["figures"][figure]
-    if f["median"] is None:
-        return "– (no seed gave it)"
-    g = f"{{:.{digits}g}}"
-    failed = f", {len(s['failed'])} failed" if s["failed"] else ""
-    return (
-        f"{g.format(f['median'])} (median of {f['n']} seeds{failed}, "
-        f"{g.format(f['min'])}–{g.format(f['max'])})"
-    )

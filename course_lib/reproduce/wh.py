@@ -11,7 +11,7 @@ from __future__ import annotations
 import matplotlib
 import torch
 
-from course_lib.core import artifacts
+from course_lib.core import artifacts, papers
 from course_lib.reproduce.report import Report
 from course_lib.wh import results
 from course_lib.wh.experiment import run_experiment
@@ -77,8 +77,16 @@ max {track["position_mm_max"] * 1e3:.2f} µm, rotation mean {track["rotation_deg
     report.table(
         ["", "paper (one run)", f"ours ({result.starts} starts)"],
         [
-            ["mean image error after 50 steps (px)", 0.37, result.headline("image_error_px_mean")],
-            ["mean range error after 50 steps (mm)", 0.08, result.headline("range_error_mm_mean")],
+            [
+                "mean image error after 50 steps (px)",
+                papers.WH["image_error_px"],
+                result.headline("image_error_px_mean"),
+            ],
+            [
+                "mean range error after 50 steps (mm)",
+                papers.WH["range_error_mm"],
+                result.headline("range_error_mm_mean"),
+            ],
             ["converged", "1/1", f"{result.headline('converged_fraction'):.0%}"],
             [
                 "image error, noise-free, after 50 steps (px)",

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from course_lib.wh.summary import PAPER
+from course_lib.core.papers import WH as PAPER
 
 
 def _observed(err: np.ndarray) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Table II's bookkeeping (WH §III): the summary of a set of runs and the paper's figures."""
+"""Table II's bookkeeping (WH §III): the summary of a set of runs (the paper's figures are
+:data:`course_lib.core.papers.WH_TABLE_II`)."""
 
 from __future__ import annotations
 
@@ -9,24 +10,6 @@ import numpy as np
 from course_lib.wh.cell import IMAGE
 from course_lib.wh.protocol import WHConfig, feature_errors
 from course_lib.wh.servo_runs import Run
-
-TABLE_II_PAPER = {  # WH Table II: (ΔX, ΔY px, Δd mm) per feature, start and converged
-    "start": [
-        (12.03, 23.33, 1.75),
-        (13.91, 22.30, 0.81),
-        (14.22, 25.09, 1.87),
-        (14.20, 22.82, 2.72),
-    ],
-    "converged": [
-        (0.26, 0.37, 0.125),
-        (0.24, 0.27, 0.125),
-        (0.74, 0.19, 0.062),
-        (0.44, 0.49, 0.041),
-    ],
-}
-
-
-PAPER = {"image_error_px": 0.37, "range_error_mm": 0.08, "train_rms_percent": 4.0}
 
 
 def miscalibration_key(name: str) -> str:

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from course_lib.wh.summary import PAPER, TABLE_II_PAPER
+from course_lib.core.papers import WH as PAPER
+from course_lib.core.papers import WH_TABLE_II as TABLE_II_PAPER
 
 
 def table_ii_rows(arrays: dict) -> list[list]:
