@@ -300,7 +300,7 @@ def _iteration_spec(seed: int, stored: int, new: int | None, gamma: float, scale
         def all_actions(self, states):
             return scale * super().all_actions(states)
 
-    rng = np.random.default_rng(seed)
+    rng = grading.case_rng(seed)
     q = Scaled(q_mlp.one_hot_actions(3), np.array([-1.0]), np.array([1.0]), (5,), seed=seed)
     data = _transitions(rng, stored, 2, 1) if stored else nfq.Transitions.empty(1)
     episode = None if new is None else _transitions(rng, new, 1, 1)
@@ -372,6 +372,11 @@ def _iteration_wrong(forget=False, terminal_failure=False, no_clip=False, no_sto
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_nfq_iteration,
+    forbid=(
+        "course_lib.core.nfq.targets",
+        "course_lib.core.nfq_schedule.nfq_iteration",
+        "course_lib.core.nfq.NFQ.update",
+    ),
     wrong=[
         lambda: _iteration_wrong(forget=True),  # fits on the new episode only: no reuse
         lambda: _iteration_wrong(terminal_failure=True),  # failure ends at its step cost
