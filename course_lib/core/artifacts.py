@@ -84,9 +84,9 @@ def open_npz(path: str | Path, artifact: str, keys: Sequence[str] = ()) -> Itera
         raise ArtifactError(
             f"{path} is not a readable .npz file (expected a {artifact}): {exc}"
         ) from exc
+    if not isinstance(f, np.lib.npyio.NpzFile):
+        raise ArtifactError(f"{path} holds a single array, not the .npz of a {artifact}")
     with f:
-        if not isinstance(f, np.lib.npyio.NpzFile):
-            raise ArtifactError(f"{path} holds a single array, not the .npz of a {artifact}")
         missing = [k for k in keys if k not in f.files]
         if missing:
             raise ArtifactError(
@@ -96,6 +96,31 @@ def open_npz(path: str | Path, artifact: str, keys: Sequence[str] = ()) -> Itera
             yield f
         except (KeyError, ValueError, RuntimeError, TypeError, zipfile.BadZipFile, EOFError) as exc:
             raise ArtifactError(f"{path} is not a valid {artifact}: {exc}") from exc
+
+
+def read_json(path: str | Path, artifact: str, keys: Sequence[str] = ()) -> dict[str, Any]:
+    """The JSON object in ``path`` holding every key in ``keys``: FileNotFoundError or
+    :class:`ArtifactError` naming the file, the artifact and what is wrong (not JSON, truncated,
+    a list where an object belongs, a key missing)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist (expected a {artifact})")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ArtifactError(
+            f"{path} is not a readable JSON file (expected a {artifact}): {exc}"
+        ) from None
+    if not isinstance(data, dict):
+        raise ArtifactError(
+            f"{path} is not a {artifact}: it holds a JSON {type(data).__name__}, not an object"
+        )
+    missing = [k for k in keys if k not in data]
+    if missing:
+        raise ArtifactError(
+            f"{path} is not a {artifact}: it lacks {missing} (it has {sorted(data)})"
+        )
+    return data
 
 
 def array(f: Any, key: str, shape: tuple[Any, ...] | None = None) -> np.ndarray:

@@ -20,11 +20,12 @@ to its height. Handed such a start, the SRC — which never saw such a height �
 above the band where σ's verdict counts. Only when the table camera does not see the object
 does the SRC act at any height: it is then the one controller that sees it.
 
-A second refinement (``CombinedConfig.settle_first``, on by default): a hand-over from the LRC waits
-until the LRC's move has arrived at its target, 10 cm above the table and nearly at rest — the
-state the SRC was trained from (LR §VII fixes the LRC's height for this reason). Handing over as
-soon as the bowl enters the activation area gives the SRC states it never saw in training
-(mid-flight, faster than its own steps, at other heights).
+The hand-over itself is LR's (§IV-A): the SRC takes over as soon as the object is in the
+activation area, also in the middle of an LRC move. The ablation ``CombinedConfig.settle_first``
+waits instead until the LRC's move has arrived at its target, 10 cm above the table and nearly
+at rest, the state the SRC started from in training (LR §VII). On the committed paired draws it
+grasped significantly less under an LRC bias, nowhere significantly more, and took longer
+(:mod:`course_lib.lr.handover_rule`), so it is off by default.
 
 The choice is made afresh every frame, so the system is reactive: when a moving object leaves the
 hand camera's activation area the LRC takes over again (LR §VIII-A, pursuit).
@@ -59,7 +60,9 @@ class CombinedConfig:
     activation: float = ACTIVATION  # SRC activation area max_i |ι_i^H| ≤ 0.9 (LR §IV-A)
     max_time: float = 20.0  # s: an attempt that has not grasped by then is a failure
     lost_timeout: float = 1.0  # s out of sight of both cameras before the attempt is abandoned
-    settle_first: bool = True  # the SRC starts where the LRC's move ends (LR §VII; run_attempt)
+    # False: LR's rule (§IV-A), the SRC takes over at once; True: the ablation, the SRC starts
+    # only where the LRC's move ends (run_attempt; chosen by lr.handover_rule's paired tests)
+    settle_first: bool = False
     settle_tolerance: float = 0.01  # m from the LRC target that counts as settled
     stall_time: float = 2.0  # s of an unchanged SRC state before the attempt ends as "stalled"
 
@@ -390,8 +393,10 @@ def largest_safe_error(errors: ArrayLike, rates: ArrayLike, level: float = 0.95)
     validate.real(level, "level", low=0.0, high=1.0)
     if e.shape != r.shape or e.ndim != 1 or len(e) == 0:
         raise ValueError(f"errors and rates must be 1-D of equal length, got {e.shape}, {r.shape}")
-    if np.any(np.diff(e) <= 0):
-        raise ValueError("errors must be strictly ascending")
+    if np.any(np.diff(e) <= 0) or np.any(e < 0):
+        raise ValueError(f"errors must be sizes ≥ 0, strictly ascending, got {e}")
+    if np.any((r < 0) | (r > 1)):
+        raise ValueError(f"rates must be success rates in [0, 1], got {r}")
     bad = np.flatnonzero(r < level)
     last = len(e) - 1 if len(bad) == 0 else bad[0] - 1
     return float(e[last]) if last >= 0 else float("nan")

@@ -106,26 +106,25 @@ class Pairs:
         return Pairs(self.table[train], self.tool[train]), Pairs(self.table[held], self.tool[held])
 
 
-def collect_pairs(
-    cell: Cell, config: LRCConfig = LRCConfig(), n: int | None = None, progress=None
+def carry_pairs(
+    cell: Cell, path, height: float, half: np.ndarray, offset: tuple[float, float] = (0.0, 0.0)
 ) -> Pairs:
-    """Carry the bowl along the sweep path and record (ι^T, τ_xy) every control period (LR §VII).
+    """Carry the bowl along ``path`` and record (ι^T, τ_xy) every control period (LR §VII).
 
-    ``cell`` is a :class:`course_lib.lr.cell.JacoCell` (or anything with its ``reset``,
-    ``move_to``, ``set_bowl_xy`` and ``observe``). Frames in which the table camera does not see
-    the bowl are skipped and counted in ``missed``. ``n`` overrides ``config.n_pairs``.
+    For each point of ``path`` (an iterable of (x, y)): one control period of ``move_to`` at
+    ``height``, the bowl put on the table below where the tool now is (clipped into ±``half``,
+    the bowl's range; then moved by ``offset``), the table camera read. A frame without a
+    detection is skipped and counted in ``missed``. ``cell`` is a
+    :class:`course_lib.lr.cell.JacoCell` or anything with its ``move_to``, ``tool_position``,
+    ``set_bowl_xy``, ``observe`` and ``config.control_period``.
     """
-    path = sweep_path(config, n)
-    offset = np.asarray(config.hold_offset, dtype=float)
     period = cell.config.control_period
-    half = np.asarray(config.area, dtype=float) / 2
-    cell.reset(tool_xyz=(*path[0], config.height), bowl_xy=path[0] + offset)
+    half, shift = np.asarray(half, dtype=float), np.asarray(offset, dtype=float)
     table, tool, missed = [], [], 0
-    points = path if progress is None else progress(path)
-    for p in points:
-        cell.move_to((p[0], p[1], config.height), max_time=period)
+    for p in path:
+        cell.move_to((p[0], p[1], height), max_time=period)
         held = np.clip(cell.tool_position[:2], -half, half)  # tracking error ≤ mm off the path
-        cell.set_bowl_xy(held + offset)
+        cell.set_bowl_xy(held + shift)
         obs = cell.observe()
         if obs.table is None:
             missed += 1
@@ -135,6 +134,20 @@ def collect_pairs(
     return Pairs(
         np.asarray(table, float).reshape(-1, 2), np.asarray(tool, float).reshape(-1, 2), missed
     )
+
+
+def collect_pairs(
+    cell: Cell, config: LRCConfig = LRCConfig(), n: int | None = None, progress=None
+) -> Pairs:
+    """Reset the cell at the start of the sweep path and :func:`carry_pairs` along it.
+
+    ``n`` overrides ``config.n_pairs``; the bowl is held at ``config.hold_offset`` from the tool.
+    """
+    path = sweep_path(config, n)
+    half = np.asarray(config.area, dtype=float) / 2
+    cell.reset(tool_xyz=(*path[0], config.height), bowl_xy=path[0] + config.hold_offset)
+    points = path if progress is None else progress(path)
+    return carry_pairs(cell, points, config.height, half, config.hold_offset)
 
 
 class LongRangeController:
@@ -171,6 +184,26 @@ class LongRangeController:
         meta = {"config": asdict(self.config), **metadata}
         artifacts.save_npz(path, {"history": self.history, **arrays}, meta)
 
+    def arrays(self, **metadata: Any) -> dict[str, np.ndarray]:
+        """What :meth:`save` writes, as named arrays (e.g. for ``workbook.save_arrays``)."""
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "lrc.npz"
+            self.save(path, **metadata)
+            with np.load(path, allow_pickle=False) as f:
+                return {k: f[k] for k in f.files}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> LongRangeController:
+        """An LRC from :meth:`arrays`' output; ArtifactError for anything else."""
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "lrc.npz"
+            np.savez(path, **arrays)
+            return cls.load(path)
+
     @classmethod
     def load(cls, path: Path) -> LongRangeController:
         """An LRC written by :meth:`save`; ArtifactError naming the file for anything else."""
@@ -186,7 +219,7 @@ class LongRangeController:
             with torch.no_grad():
                 for i, p in enumerate(params):
                     p.copy_(torch.as_tensor(artifacts.array(f, f"p{i}", tuple(p.shape))))
-            lrc = cls(model, config, f["history"])
+            lrc = cls(model, config, artifacts.array(f, "history", (None,)))
         lrc.metadata = meta
         return lrc
 
@@ -229,15 +262,24 @@ class OffsetLRC:
         return self.target(table)[:2] - self.lrc.target(table)[:2]
 
 
-def train_lrc(pairs: Pairs, config: LRCConfig = LRCConfig()) -> LongRangeController:
-    """Fit the 2–20–20–2 MLP to the pairs with full-batch Rprop, 300 epochs (LR §VII)."""
+def train_lrc(
+    pairs: Pairs, config: LRCConfig = LRCConfig(), step: Callable | None = None
+) -> LongRangeController:
+    """Fit the 2–20–20–2 MLP to the pairs with full-batch Rprop, 300 epochs (LR §VII).
+
+    ``step`` is a numpy Rprop step (Chapter 05's ``rprop_step``) run by
+    :func:`course_lib.core.step_training.train_with_step`; None: ``torch.optim.Rprop``."""
     if len(pairs) < 2:
         raise ValueError(f"need at least 2 pairs to train, got {len(pairs)}")
     model = nets.mlp([2, *config.hidden, 2], hidden="sigmoid", seed=config.seed)
     scale = np.asarray(config.area, dtype=float) / 2
-    history = nets.train_rprop(
-        model, pairs.table, pairs.tool / scale, nets.RpropConfig(epochs=config.epochs)
-    )
+    rprop = nets.RpropConfig(epochs=config.epochs)
+    if step is None:
+        history = nets.train_rprop(model, pairs.table, pairs.tool / scale, rprop)
+    else:
+        from course_lib.core import step_training
+
+        history = step_training.train_with_step(model, pairs.table, pairs.tool / scale, step, rprop)
     return LongRangeController(model, config, history)
 
 

@@ -15,6 +15,7 @@ one owner of that decision: θ, the height range where σ's verdict counts (ours
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -183,6 +184,15 @@ class SuccessPredictor:
     def cost(self, point: np.ndarray) -> float:
         """LR §VI-A's cost of the state whose hand-image point is ``point``."""
         return cost(self(point), self.config.threshold, self.config.step_cost)
+
+    def member(self, i: int) -> SuccessPredictor:
+        """The ensemble's i-th net alone, as a one-net predictor (sharing its weights)."""
+        i = validate.count(i, "i", high=len(self.models) - 1)
+        one = SuccessPredictor(
+            dataclasses.replace(self.config, ensemble=1, seed=self.config.seed + i), self.heights
+        )
+        one.models = [self.models[i]]
+        return one
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The predictor as plain named arrays (its weights, config and heights as JSON), for

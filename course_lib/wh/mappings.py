@@ -3,7 +3,7 @@ gradient on normalised samples and their noisy copies, and the linear least-squa
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import cast
 
@@ -70,9 +70,24 @@ class NetworkMapping:
         }
 
     @classmethod
-    def from_arrays(cls, a: dict[str, np.ndarray]) -> NetworkMapping:
-        norm = Normaliser(a["s_mean"], a["s_std"], a["m_max"])
-        return cls(norm, a["w1"], a["b1"], a["w2"], a["b2"])
+    def from_arrays(cls, a: Mapping[str, np.ndarray]) -> NetworkMapping:
+        """The mapping from :meth:`arrays`' entries; ValueError naming a missing, non-finite or
+        mis-shaped entry."""
+        missing = [k for k in ("w1", "b1", "w2", "b2", "s_mean", "s_std", "m_max") if k not in a]
+        if missing:
+            raise ValueError(f"the network's arrays lack {missing} (they hold {sorted(a)})")
+        w1 = validate.array(a["w1"], "w1", (None, None))
+        hidden, inputs = w1.shape
+        w2 = validate.array(a["w2"], "w2", (None, hidden))
+        outputs = len(w2)
+        b1 = validate.array(a["b1"], "b1", (hidden,))
+        b2 = validate.array(a["b2"], "b2", (outputs,))
+        s_mean = validate.array(a["s_mean"], "s_mean", (inputs,))
+        s_std = validate.array(a["s_std"], "s_std", (inputs,))
+        m_max = validate.array(a["m_max"], "m_max", (outputs,))
+        if np.any(s_std <= 0) or np.any(m_max <= 0):
+            raise ValueError("s_std and m_max must be > 0 (they divide)")
+        return cls(Normaliser(s_mean, s_std, m_max), w1, b1, w2, b2)
 
 
 @dataclass(frozen=True)

@@ -130,13 +130,16 @@ def save(figures: dict, arrays: dict, metadata: dict, root: Path = paths.DATA) -
 
 def load_results(root: Path = paths.DATA) -> tuple[dict, dict]:
     """(figures, arrays) as written by the last ``reproduce wh``."""
-    figures = json.loads((root / RESULTS.name).read_text())["figures"]
-    with artifacts.open_npz(root / PROFILES.name, "WH servo profiles") as f:
-        arrays = {k: f[k] for k in f.files if k != "metadata"}
+    path = Path(root) / RESULTS.name
+    figures = artifacts.read_json(path, "WH results file", ["figures"])["figures"]
+    if not isinstance(figures, dict):
+        raise artifacts.ArtifactError(f"{path}: its figures are not a JSON object")
+    with artifacts.open_npz(Path(root) / PROFILES.name, "WH servo profiles") as f:
+        arrays = {k: f[k] for k in f.files if k != "metadata"}  # NaN pads a profile's end
     return figures, arrays
 
 
 def load_network(root: Path = paths.DATA) -> NetworkMapping:
     """The network trained by the last ``reproduce wh``."""
-    with artifacts.open_npz(root / NETWORK.name, "WH network") as f:
+    with artifacts.open_npz(Path(root) / NETWORK.name, "WH network") as f:
         return NetworkMapping.from_arrays({k: f[k] for k in f.files if k != "metadata"})
