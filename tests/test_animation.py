@@ -19,11 +19,13 @@ from PIL import Image
 from course_lib.core import servo
 from course_lib.lr import short_range
 from course_lib.lr.cell import action_towards
+from course_lib.lr.views import jaco_views
 from course_lib.sim import animation as A
 from course_lib.sim import clips
 from course_lib.wh import cell as wh
 from course_lib.wh import experiment as E
 from course_lib.wh import protocol, results, servo_runs
+from course_lib.wh.views import wh_views
 
 FRAME = re.compile(r'frames\[(\d+)\] = "data:image/jpeg;base64,(.*?)"', re.S)
 
@@ -125,7 +127,7 @@ def test_wh_recording_has_one_frame_per_station_in_order(wh_run):
 def test_wh_clip_shows_the_chosen_frames_within_the_size_cap(wh_run):
     cell, rec, run, s_ref = wh_run
     curves = [A.Curve(run.image_error(), "image error (px)", log=True)]
-    clip = A.animate_run(rec, A.wh_views(cell, s_ref), curves, max_frames=12)
+    clip = A.animate_run(rec, wh_views(cell, s_ref), curves, max_frames=12)
     assert clip.frames == tuple(A.frame_indices(len(rec), 12))
     frames = embedded_frames(clip.html)
     assert len(frames) == 12
@@ -136,7 +138,7 @@ def test_wh_clip_shows_the_chosen_frames_within_the_size_cap(wh_run):
 
 def test_frame_strip_shows_each_view_at_each_chosen_frame(wh_run):
     cell, rec, run, s_ref = wh_run
-    views = A.wh_views(cell, s_ref)[1:]
+    views = wh_views(cell, s_ref)[1:]
     fig = A.frame_strip(rec, views, [0, len(rec) - 1], ["start", "end"])
     titles = [ax.get_title() for ax in fig.axes]
     assert titles == [f"{v.title}, {x}" for v in views for x in ("start", "end")]
@@ -177,7 +179,7 @@ def test_jaco_recording_follows_the_run_and_leaves_the_physics_unchanged(hand_ce
     np.testing.assert_allclose(np.diff(rec.times()), period, atol=1e-9)
     grasp = cell.config.close_time + cell.config.hold_time
     assert len(rec) > run.steps + 1 + grasp / period
-    clip = A.animate_run(rec, A.jaco_views(cell, "side"), max_frames=8)
+    clip = A.animate_run(rec, jaco_views(cell, "side"), max_frames=8)
     assert len(embedded_frames(clip.html)) == 8
     assert Image.open(clip.save(tmp_path / "grasp.gif")).n_frames == 8
     with pytest.raises(ValueError, match=".gif or .mp4"):

@@ -15,30 +15,14 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import torch
 
+from course_lib.core.timing import timeit
+
 BENCHES: list[str] = [
     "course_lib.wh.cell_bench:bench",
     "course_lib.lr.cell_bench:bench",
     "course_lib.core.nfq:bench",
     "course_lib.course.bench:nfq_fit_peak",
 ]
-
-
-def timeit(
-    fn: Callable[[], object],
-    repeat: int,
-    warmup: int = 1,
-    clock: Callable[[], float] = time.perf_counter,
-) -> float:
-    """Median time of ``fn`` in milliseconds over ``repeat`` calls (wall time by default)."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeat):
-        t0 = clock()
-        fn()
-        times.append((clock() - t0) * 1e3)
-    times.sort()
-    return times[len(times) // 2]
 
 
 def run(only: str | None = None) -> dict[str, float]:

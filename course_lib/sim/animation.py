@@ -15,7 +15,7 @@ import contextlib
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import matplotlib.pyplot as plt
 import mujoco
@@ -24,9 +24,6 @@ from matplotlib.figure import Figure
 
 from course_lib.sim.clips import MAX_BYTES, Clip, animate
 from course_lib.sim.render import Camera
-
-if TYPE_CHECKING:
-    from course_lib.lr.cell import JacoCell
 from course_lib.vision import blobs, colour
 
 STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, act, mocap: enough to render
@@ -328,43 +325,3 @@ def bowl_feature(colour_range: colour.ColourRange) -> Features:
         return None if pixel is None else np.asarray(pixel, float).reshape(1, 2)
 
     return find
-
-
-def wh_views(cell: Any, s_goal: np.ndarray | None = None, scene: int = 220) -> list[CameraView]:
-    """The WH cell's overview and its stereo hand cameras with the blobs found; ``s_goal``
-    (the 12-D goal pattern) draws the reference blobs as rings."""
-    from course_lib.wh import cell as wh
-
-    w, h = cell.config.width, cell.config.height
-    ref = None if s_goal is None else np.asarray(s_goal, float)[wh.IMAGE].reshape(2, 2, 2)
-    hands = [
-        CameraView(
-            name,
-            w,
-            h,
-            f"{side} hand camera",
-            blob_features(cell.blob_config),
-            None if ref is None else ref[k],
-        )
-        for k, (name, side) in enumerate(zip(wh.CAMERAS, ("left", "right"), strict=True))
-    ]
-    return [CameraView("overview", scene, scene * 3 // 4, "the arm"), *hands]
-
-
-def jaco_views(
-    cell: JacoCell, scene: str = "overview", table: bool = False, size: int = 220
-) -> list[CameraView]:
-    """The Jaco cell's ``scene`` camera, its hand camera (as the SRC sees it, bowl marked) and,
-    with ``table``, the table camera."""
-    from course_lib.lr import config as jaco
-
-    hidden = mujoco.MjvOption()
-    hidden.geomgroup[jaco.ARM_LINK_GROUP] = 0  # the hand camera does not draw the links
-    find = bowl_feature(cell.config.colour)
-    views = [
-        CameraView(scene, size, size * 3 // 4, f"{scene} camera"),
-        CameraView("hand", *cell.config.hand_camera, "hand camera", find, option=hidden),
-    ]
-    if table:
-        views.append(CameraView("table", *cell.config.table_camera, "table camera", find))
-    return views

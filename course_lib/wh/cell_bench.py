@@ -15,7 +15,7 @@ from course_lib.wh.servo_runs import wh_step
 
 def bench() -> dict[str, float]:
     """``python -m course_lib bench``: one servo step of the WH cell and its parts (ms)."""
-    from course_lib.course.bench import timeit
+    from course_lib.core.timing import timeit
 
     torch.set_num_threads(1)
     config = WHConfig()
