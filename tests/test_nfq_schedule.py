@@ -102,3 +102,13 @@ def test_the_reduced_protocol_refuses_bad_sizes():
         reduced_src.ReducedSRC(episodes=0)
     with pytest.raises(ValueError, match="bowl_x"):
         reduced_src.ReducedSRC(bowl_x=0.5)
+
+
+def test_a_member_is_one_net_of_the_ensemble():
+    pred = success.SuccessPredictor(success.SuccessConfig(ensemble=3, epochs=2))
+    points = np.random.default_rng(2).uniform(-1, 1, (5, 2))
+    members = [pred.member(i) for i in range(3)]
+    np.testing.assert_allclose(np.mean([m(points) for m in members], axis=0), pred(points))
+    assert members[1].config.seed == pred.config.seed + 1
+    with pytest.raises(ValueError, match="i must be"):
+        pred.member(3)
