@@ -84,6 +84,19 @@ class JacoCell:
         self.recorder: Callable[[JacoCell], None] | None = None
         self.reset()
 
+    @property
+    def ik_step(self) -> Callable | None:
+        """The damped-least-squares step ``(J, e, λ) → Δq`` of the IK; None: the library's."""
+        return self._kinematics.step
+
+    @ik_step.setter
+    def ik_step(self, step: Callable | None) -> None:
+        if step is not None and not callable(step):
+            raise ValueError(
+                f"ik_step must be a function (J, e, damping) -> dq or None, got {step!r}"
+            )
+        self._kinematics.step = step
+
     # ------------------------------------------------------------------ frames
 
     def _world(self, xyz) -> np.ndarray:

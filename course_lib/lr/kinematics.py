@@ -35,6 +35,7 @@ class ToolKinematics:
         self.q_lo = np.where(limited, lim[:, 0] + 0.02, -np.inf)
         self.q_hi = np.where(limited, lim[:, 1] - 0.02, np.inf)
         self.relative: np.ndarray | None = None  # hand orientation in b_1's frame
+        self.step: ik.Step | None = None  # the DLS step (J, e, λ) → Δq; None: the library's
 
     def fix_orientation(self, centre: np.ndarray, qpos: np.ndarray, what: str) -> None:
         """Hand orientation relative to the base link b_1: pointing down, fingers closing along
@@ -102,5 +103,6 @@ class ToolKinematics:
             low=self.q_lo,
             high=self.q_hi,
             max_step=0.1,
+            step=self.step,
         )
         return q

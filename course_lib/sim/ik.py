@@ -15,6 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 Residual = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]  # q → (error e, Jacobian J)
+Step = Callable[[np.ndarray, np.ndarray, float], np.ndarray]  # (J, e, λ) → Δq
 
 
 def damped_least_squares(
@@ -27,12 +28,14 @@ def damped_least_squares(
     low: np.ndarray,
     high: np.ndarray,
     max_step: float | None = None,
+    step: Step | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Joint angles from ``q0`` by damped least squares; returns (q, the last error e).
 
     ``damping`` is λ² (the cells state λ); iteration stops once max |e| < ``tol`` or after
     ``iterations`` steps. ``max_step`` (rad) scales a step down so no joint moves more than that
-    per iteration; each step is clipped to the joint limits ``low`` … ``high``.
+    per iteration; each step is clipped to the joint limits ``low`` … ``high``. ``step(J, e, λ)``
+    replaces the built-in step (Chapter 00's exercise drives the Jaco with the student's).
     """
     q = np.array(q0, dtype=float)
     e = np.zeros(6)
@@ -40,7 +43,10 @@ def damped_least_squares(
         e, jac = residual(q)
         if np.abs(e).max() < tol:
             break
-        dq = jac.T @ np.linalg.solve(jac @ jac.T + damping * np.eye(len(e)), e)
+        if step is None:
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + damping * np.eye(len(e)), e)
+        else:
+            dq = np.asarray(step(jac, e, float(np.sqrt(damping))), dtype=float).reshape(q.shape)
         if max_step is not None:
             dq *= min(1.0, max_step / np.abs(dq).max())
         q = np.clip(q + dq, low, high)

@@ -186,6 +186,8 @@ class WHCell:
         self.cameras = [Camera(m, c, config.width, config.height) for c in CAMERAS]
         m.vis.quality.offsamples = samples
         self.dead_range_finders: set[int] = set()  # indices 0-3 of failed range finders
+        # the damped-least-squares step (J, e, λ) → Δq of the IK; None: the library's
+        self.ik_step: Callable[[np.ndarray, np.ndarray, float], np.ndarray] | None = None
         self.reference = self._reference_pose()
         seed_q = np.radians([0.0, 40.0, 95.0, 0.0, -45.0, 0.0])
         self.q_reference = self.solve_ik(self.reference, seed_q)
@@ -253,6 +255,7 @@ class WHCell:
             tol=cfg.ik_tol,
             low=self.lo,
             high=self.hi,
+            step=self.ik_step,
         )
         if np.abs(e).max() > 1e-6:
             raise ValueError(f"pose out of reach: IK left an error of {np.abs(e).max():.3g}")

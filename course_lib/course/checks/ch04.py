@@ -248,3 +248,133 @@ def check_observed_directions(answer, quiet: bool = False) -> grading.CheckResul
         show_inputs=False,
         quiet=quiet,
     )
+
+
+# ---------------------------------------------------------------- 5. collecting the samples
+
+
+class _Reading:
+    """What :meth:`WHCell.read` returns, as far as collecting samples needs it."""
+
+    def __init__(self, vector: np.ndarray, faults: list[str]):
+        self.vector, self.faults = vector, faults
+        self.unguarded = vector
+
+    @property
+    def ok(self) -> bool:
+        return not self.faults
+
+
+class FakeCell:
+    """Stands in for :class:`course_lib.wh.cell.WHCell` in the check: ``place_at_motion(m)``
+    puts the gripper where ``m`` brings it back to the reference, ``read()`` senses a fixed
+    affine function of that motion, with a fault (a blob out of view) where |x| is large."""
+
+    def __init__(self, rng: np.random.Generator, x_limit: float):
+        self._A = rng.normal(size=(12, 6)) * np.r_[[100.0] * 3, [1e3] * 3]
+        self._b = rng.uniform(20.0, 140.0, size=12)
+        self._x_limit = x_limit
+        self._motion = np.zeros(6)
+
+    def place_at_motion(self, motion) -> np.ndarray:
+        self._motion = np.array(motion, dtype=float)
+        return np.eye(4)
+
+    def read(self, noise: bool | None = None) -> _Reading:
+        vector = self._A @ self._motion + self._b
+        out = abs(self._motion[3]) > self._x_limit
+        return _Reading(vector, ["left: blob 2 out of view"] if out else [])
+
+
+def reference_collect_samples(cell, motions):
+    """(S, M): for each motion whose reading is usable, the sensor vector there and the motion."""
+    S, M = [], []
+    for m in motions:
+        cell.place_at_motion(m)
+        reading = cell.read()
+        if reading.ok:
+            S.append(reading.vector)
+            M.append(np.asarray(m, dtype=float))
+    return np.array(S).reshape(-1, 12), np.array(M).reshape(-1, 6)
+
+
+def _samples_close(received, expected) -> bool:
+    if not isinstance(received, tuple | list) or len(received) != 2:
+        return False
+    compare = grading.close(rtol=1e-9, atol=1e-9)
+    pairs = zip(received, expected, strict=True)
+    return all(compare(np.asarray(r, dtype=float), e) for r, e in pairs)
+
+
+def _collect_cases() -> list[Case]:
+    rng = grading.case_rng(404)
+    cases = []
+    for k, (n, limit) in enumerate([(6, 0.010), (9, 0.005), (4, 1.0), (3, 0.0)]):
+        motions = rng.uniform(-1, 1, size=(n, 6)) * np.r_[[0.08] * 3, [0.015, 0.025, 0.007]]
+        cell = FakeCell(rng, limit)
+        expected = reference_collect_samples(cell, motions)
+        cell.place_at_motion(np.zeros(6))
+        what = "none usable" if limit == 0.0 else f"{n} motions"
+        cases.append(Case((cell, motions), expected, f"cell {k + 1}, {what}"))
+    return cases
+
+
+def _keep_all(cell, motions):  # a faulty reading kept as if it were one
+    S, M = [], []
+    for m in motions:
+        cell.place_at_motion(m)
+        S.append(cell.read().vector)
+        M.append(np.asarray(m, float))
+    return np.array(S).reshape(-1, 12), np.array(M).reshape(-1, 6)
+
+
+def _motion_out(cell, motions):  # records the motion away from the reference, −m
+    S, M = reference_collect_samples(cell, motions)
+    return S, -M
+
+
+def _read_first(cell, motions):  # reads before placing: each reading belongs to the last motion
+    S, M = [], []
+    for m in motions:
+        reading = cell.read()
+        cell.place_at_motion(m)
+        if reading.ok:
+            S.append(reading.vector)
+            M.append(np.asarray(m, float))
+    return np.array(S).reshape(-1, 12), np.array(M).reshape(-1, 6)
+
+
+def _flat_when_empty(cell, motions):  # np.array([]) has shape (0,), not (0, 12)
+    S, M = [], []
+    for m in motions:
+        cell.place_at_motion(m)
+        reading = cell.read()
+        if reading.ok:
+            S.append(reading.vector)
+            M.append(np.asarray(m, float))
+    return np.array(S), np.array(M)
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: reference_collect_samples,
+    wrong=[
+        lambda: _keep_all,
+        lambda: _motion_out,
+        lambda: _read_first,
+        lambda: _flat_when_empty,
+        lambda: lambda cell, motions: reference_collect_samples(cell, motions[:-1]),
+    ],
+    forbid=("course_lib.wh.protocol.collect_usable",),
+)
+def check_collect_samples(answer, quiet: bool = False) -> grading.CheckResult:
+    """``answer(cell, motions)`` → (S, M): the usable readings after each motion, and the motions
+    (WH §II-A's training samples)."""
+    return grading.check_function(
+        "collect_samples",
+        answer,
+        _collect_cases(),
+        _samples_close,
+        show_inputs=False,
+        quiet=quiet,
+    )
