@@ -41,12 +41,17 @@ def _normalise_cases() -> list[Case]:
         ((100.0, 30.0, 160, 120), "a wider image"),
         ((10.0, 90.0, 120, 160), "a portrait image"),
     ]
+    rng = grading.case_rng(1)
+    for k in range(3):
+        w, h = (int(n) for n in rng.integers(20, 400, 2))
+        specs.append(((rng.uniform(0, w - 1), rng.uniform(0, h - 1), w, h), f"random pixel {k}"))
     return [Case(args, reference_normalise_centroid(*args), label) for args, label in specs]
 
 
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_normalise_centroid,
+    forbid=("course_lib.vision.colour.normalise",),
     wrong=[
         lambda: lambda u, v, w, h: np.array([2 * u / w - 1, 2 * v / h - 1]),  # pixel corners
         lambda: lambda u, v, w, h: np.array([2 * (u + 0.5) / h - 1, 2 * (v + 0.5) / w - 1]),
@@ -86,6 +91,19 @@ def _cog_cases() -> list[Case]:
         ((_mask(12, 16, (5, 7, 5, 7)), 4), "exactly 4 pixels: visible"),
         ((_mask(6, 30, (0, 6, 25, 30)), 1), "a wide mask, right edge"),
     ]
+    rng = grading.case_rng(2)
+    for k in range(3):
+        h, w = (int(n) for n in rng.integers(8, 40, 2))
+        boxes = [(*np.sort(rng.integers(0, h, 2)), *np.sort(rng.integers(0, w, 2))) for _ in "ab"]
+        specs.append(
+            (
+                (
+                    _mask(h, w, *[(r0, r1 + 1, c0, c1 + 1) for r0, r1, c0, c1 in boxes]),
+                    int(rng.integers(1, 6)),
+                ),
+                f"random mask {k}",
+            )
+        )
     return [Case(args, reference_centre_of_gravity(*args), label) for args, label in specs]
 
 
@@ -107,6 +125,7 @@ def _cog_row_column(mask, min_pixels):
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_centre_of_gravity,
+    forbid=("course_lib.vision.colour.centre_of_gravity",),
     wrong=[
         lambda: _cog_zero_when_empty,  # "not visible" reported as a number
         lambda: _cog_ignores_minimum,  # a few stray pixels count as the bowl
@@ -138,12 +157,17 @@ def _action_cases() -> list[Case]:
         (((0.1, -0.05, 0.2), (0.1, -0.05, 0.2), s), "at the target"),
         (((0, 0, 0.1), (0.03, 0.0, 0.1), 0.1), "a larger step: stay"),
     ]
+    rng = grading.case_rng(3)
+    for k in range(4):
+        tool, step = rng.uniform(-0.2, 0.2, 3), float(rng.uniform(0.002, 0.02))
+        specs.append(((tool, tool + rng.uniform(-2, 2, 3) * step, step), f"random pose {k}"))
     return [Case(args, reference_action_towards(*args), label) for args, label in specs]
 
 
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_action_towards,
+    forbid=("course_lib.lr.cell.action_towards",),
     wrong=[
         lambda: lambda tool, target, step: np.sign(np.subtract(target, tool)).astype(int),
         lambda: lambda tool, target, step: -action_towards(tool, target, step),  # away
@@ -174,12 +198,15 @@ def _activation_cases() -> list[Case]:
         (None, "not visible"),
         (np.array([-0.5, 0.89]), "inside"),
     ]
+    rng = grading.case_rng(4)
+    specs += [(rng.uniform(-1.1, 1.1, 2), f"random image point {k}") for k in range(6)]
     return [Case((hand,), reference_in_activation_area(hand), label) for hand, label in specs]
 
 
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_in_activation_area,
+    forbid=("course_lib.lr.activation.in_activation_area",),
     wrong=[
         lambda: lambda hand: hand is not None,  # anywhere in view
         lambda: lambda hand: hand is not None and bool(np.all(np.abs(hand) < 0.9)),  # border out
@@ -209,7 +236,7 @@ def _svd_filter(J, e, damping):
 
 
 def _dls_cases() -> list[Case]:
-    rng = np.random.default_rng(3)
+    rng = grading.case_rng(3)
     square = rng.normal(size=(6, 6))
     singular = square.copy()
     singular[5] = singular[4]  # two equal rows: one direction the arm cannot move in

@@ -39,13 +39,13 @@ def _no_gimbal_lock(R):  # the general formulas everywhere, garbage at pitch ±9
 
 
 def _rpy_cases() -> list[Case]:
-    rng = np.random.default_rng(101)
+    rng = grading.case_rng(101)
     cases = [Case((np.eye(3),), np.zeros(3), "identity")]
-    for rpy in [(0.3, -0.2, 0.1), (-2.5, 1.2, 3.0)] + list(rng.uniform(-1.5, 1.5, (3, 3))):
+    for k, rpy in enumerate([(0.3, -0.2, 0.1), (-2.5, 1.2, 3.0), *rng.uniform(-1.5, 1.5, (3, 3))]):
         R = rot.rpy_to_matrix(rpy)
-        cases.append(Case((R,), rot.matrix_to_rpy(R), f"rpy = {np.round(rpy, 3).tolist()}"))
+        cases.append(Case((R,), rot.matrix_to_rpy(R), f"rotation {k + 1}"))
     for pitch, name in [(np.pi / 2, "+90°"), (-np.pi / 2, "−90°")]:
-        R = rot.rpy_to_matrix([0.4, pitch, -0.3])
+        R = rot.rpy_to_matrix([rng.uniform(-3, 3), pitch, rng.uniform(-3, 3)])
         cases.append(Case((R,), rot.matrix_to_rpy(R), f"pitch {name}: put yaw = 0"))
     return cases
 
@@ -53,6 +53,7 @@ def _rpy_cases() -> list[Case]:
 @grading.exercise(
     CHAPTER,
     reference=lambda: rot.matrix_to_rpy,
+    forbid=("scipy.spatial.transform.Rotation.as_euler",),
     wrong=[
         lambda: _wrong_order,
         lambda: lambda R: rot.matrix_to_rpy(R)[::-1],  # (yaw, pitch, roll)
@@ -72,7 +73,7 @@ def check_matrix_to_rpy(answer, quiet: bool = False) -> grading.CheckResult:
 
 
 def _pairs(neighbourhood: str, seed: int):
-    rng = np.random.default_rng(seed)
+    rng = grading.case_rng(seed)
     C = rc.centres(neighbourhood, rng)
     return rc.pairs_around(C, np.deg2rad(5), np.deg2rad(1), 200, 0.25, rng)
 
@@ -147,7 +148,12 @@ def _as_names(received, expected) -> bool:
 
 
 def _safe_cases() -> list[Case]:
-    return [Case((r,), sorted(rc.safe_outputs(r)), f"motions by up to {r:g}°") for r in RANGES_DEG]
+    """The prose's three ranges and three drawn away from where the measured set changes."""
+    rng = grading.case_rng(150)
+    drawn = [rng.uniform(5, 75), rng.uniform(95, 175), rng.uniform(1, 175)]
+    drawn[2] = drawn[2] if not 75 < drawn[2] < 95 else 60.0
+    ranges = [*RANGES_DEG, *(round(float(r), 1) for r in drawn)]
+    return [Case((r,), sorted(rc.safe_outputs(r)), f"motions by up to {r:g}°") for r in ranges]
 
 
 @grading.exercise(
@@ -187,7 +193,7 @@ def _rows_not_columns(d):
 
 
 def _sixd_cases() -> list[Case]:
-    rng = np.random.default_rng(7)
+    rng = grading.case_rng(7)
     R = rot.rotvec_to_matrix(rng.normal(size=(3, 3)))
     cases = [Case((rot.matrix_to_sixd(Ri),), Ri, "exact first two columns") for Ri in R]
     for d in rng.normal(size=(3, 6)):  # what an untrained network might output
@@ -228,7 +234,7 @@ def _quaternion_cases() -> list[Case]:
         (Rotation.from_rotvec([0, 0.01, 3.13]).as_matrix(), "just below 180°"),
         (Rotation.from_rotvec([2.0, -1.0, 0.5]).as_matrix(), "an arbitrary rotation"),
     ]
-    specs += [(R, "a random rotation") for R in Rotation.random(3, random_state=4).as_matrix()]
+    specs += [(R, "a random rotation") for R in Rotation.random(3, grading.case_rng(4)).as_matrix()]
     return [Case((R,), _scipy_quaternion(R), label) for R, label in specs]
 
 
@@ -254,6 +260,7 @@ def _scalar_last(R):
 @grading.exercise(
     CHAPTER,
     reference=lambda: rot.matrix_to_quaternion,
+    forbid=("scipy.spatial.transform.Rotation.as_quat",),
     wrong=[
         lambda: _naive_quaternion,
         lambda: _not_canonical,
@@ -273,22 +280,42 @@ def check_matrix_to_quaternion(answer, quiet: bool = False) -> grading.CheckResu
     )
 
 
-@grading.exercise(
-    CHAPTER,
-    reference=lambda: lambda: 2.0,
-    wrong=[lambda: lambda: 0.0087, lambda: lambda: 0.0175, lambda: lambda: 1.0],
-)
-def check_predicted_chord(answer, quiet: bool = False) -> grading.CheckResult:
-    """Predict, then run: ‖q(179.5°) − q(180.5°)‖ about z for quaternions with w ≥ 0."""
+def _chord(gap_deg: float) -> float:
+    """‖q(180° − gap/2) − q(180° + gap/2)‖ about z, measured on canonical quaternions."""
     q = [
         rot.matrix_to_quaternion(Rotation.from_rotvec([0, 0, np.radians(a)]).as_matrix())
-        for a in (179.5, 180.5)
+        for a in (180 - gap_deg / 2, 180 + gap_deg / 2)
     ]
-    return grading.check_value(
-        "predicted_chord",
-        answer,
-        float(np.linalg.norm(q[0] - q[1])),
-        grading.relative_error(0.01),
-        "rotations by 179.5° and 180.5° about z",
-        quiet=quiet,
+    return float(np.linalg.norm(q[0] - q[1]))
+
+
+def _relative(tol: float):
+    compare = grading.relative_error(tol)
+
+    def close_enough(received, expected) -> bool:
+        try:
+            return compare(received, expected)
+        except (TypeError, ValueError):
+            return False
+
+    return close_enough
+
+
+@grading.exercise(
+    CHAPTER,
+    reference=lambda: lambda gap_deg: 2 * np.cos(np.radians(gap_deg) / 4),
+    wrong=[
+        lambda: lambda gap_deg: 2.0,  # the value at a 1° gap, for every gap
+        lambda: lambda gap_deg: 2 * np.sin(np.radians(gap_deg) / 4),  # a continuous chart
+        lambda: lambda gap_deg: 1.0,
+        lambda: lambda gap_deg: 2 * np.cos(np.radians(gap_deg) / 2),  # the angle, not its half
+    ],
+)
+def check_predicted_chord(answer, quiet: bool = False) -> grading.CheckResult:
+    """Predict, then run: ``answer(gap_deg)`` → ‖q(180° − gap/2) − q(180° + gap/2)‖ about z for
+    quaternions with w ≥ 0, at the prose's 1° gap, at 90° and (hidden) at drawn gaps."""
+    gaps = [1.0, 90.0, *np.round(grading.case_rng(24).uniform(40, 160, 2), 1)]
+    cases = [Case((float(g),), _chord(g), f"a gap of {g:g}°") for g in gaps]
+    return grading.check_function(
+        "predicted_chord", answer, cases, _relative(0.01), show_inputs=False, quiet=quiet
     )
