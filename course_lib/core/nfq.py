@@ -35,6 +35,7 @@ from course_lib.core.nets import RpropConfig
 from course_lib.core.q_mlp import MeanQ as MeanQ
 from course_lib.core.q_mlp import QFunction, directions_3d
 from course_lib.core.q_mlp import one_hot_actions as one_hot_actions
+from course_lib.core.threads import set_count as set_torch_threads
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -350,7 +351,7 @@ def bench(transitions: int = 15_000) -> dict[str, float]:
     ``transitions`` random transitions of the SRC's shape (6-D state, 27 actions), 1 thread."""
     import time
 
-    torch.set_num_threads(1)
+    set_torch_threads(1)
     rng = np.random.default_rng(0)
     low, high = np.array([-1, -1, -1, 0.05, -0.1, -0.1]), np.array([1, 1, 1, 0.25, 0.1, 0.1])
     s = rng.uniform(low, high, (transitions, 6))

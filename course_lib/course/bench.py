@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import torch
 
+from course_lib.core.threads import set_count as set_torch_threads
 from course_lib.core.timing import timeit
 
 BENCHES: list[str] = [
@@ -95,7 +96,7 @@ def nfq_fit_peak(patterns: int = 14_000, repeat: int = 3) -> dict[str, float]:
     figures: dict[str, float] = {}
     try:
         for threads, suffix in ((1, ""), (2, "_2t")):
-            torch.set_num_threads(threads)
+            set_torch_threads(threads)
             clock = time.thread_time if threads == 1 else time.perf_counter
             fit_ms: list[float] = []
             torch_ms: list[float] = []
@@ -113,6 +114,6 @@ def nfq_fit_peak(patterns: int = 14_000, repeat: int = 3) -> dict[str, float]:
             figures[f"sgemm_gflops{suffix}"] = gemm
             figures[f"nfq_fit_fraction_of_peak{suffix}"] = flops / (ms / 1e3) / 1e9 / gemm
     finally:
-        torch.set_num_threads(before)
+        set_torch_threads(before)
     figures["nfq_fit_fused"] = float(fused_rprop.library() is not None)
     return figures

@@ -12,6 +12,7 @@ import torch
 
 from course_lib.core import parallel
 from course_lib.core.progress import bar
+from course_lib.core.threads import set_count as set_torch_threads
 from course_lib.lr import combined, long_range
 from course_lib.lr.handover import (
     ScriptedSRC,
@@ -143,7 +144,7 @@ _WORKER: dict = {}  # an attempt worker's cell and controllers
 def _open_worker(config, render_table: bool, model, src, threads: int) -> None:
     from course_lib.lr.cell import JacoCell
 
-    torch.set_num_threads(threads)
+    set_torch_threads(threads)
     cell = JacoCell(config, render_table)
     _WORKER.update(cell=cell, model=model, src=ScriptedSRC(cell) if src is None else src)
 

@@ -38,6 +38,7 @@ import torch
 from gymnasium import spaces
 
 from course_lib.core import q_mlp, validate
+from course_lib.core.threads import set_count as set_torch_threads
 from course_lib.lr import short_range
 from course_lib.lr.config import JacoConfig
 from course_lib.lr.env import JacoGraspEnv, PredictorCost
@@ -217,7 +218,7 @@ def train_dqn(
     explore = config.exploration_steps or round(0.1 * total)
     if explore > total:
         raise ValueError(f"exploration_steps must be ≤ the largest budget {total}, got {explore}")
-    torch.set_num_threads(config.threads)
+    set_torch_threads(config.threads)
     kwargs: dict[str, Any] = {"exploration_fraction": explore / total}
     model = DQN("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs)
     nets: dict[int, torch.nn.Module] = {}

@@ -40,6 +40,7 @@ import torch
 
 from course_lib.core import nfq, parallel, q_mlp, seeding, validate
 from course_lib.core.progress import bar as progress
+from course_lib.core.threads import set_count as set_torch_threads
 from course_lib.lr import short_range, success
 from course_lib.lr.activation import in_activation_area
 from course_lib.lr.cell import JacoCell, JacoConfig
@@ -255,7 +256,7 @@ _WORKER: dict = {}  # an evaluation worker's cell and controller
 
 
 def _open_worker(config, render_table: bool, controller, threads: int) -> None:
-    torch.set_num_threads(threads)
+    set_torch_threads(threads)
     _WORKER.update(cell=JacoCell(config, render_table), controller=controller)
 
 

@@ -31,12 +31,12 @@ from typing import Any
 
 import numpy as np
 import stable_baselines3
-import torch
 
 from course_lib.core import seeding
 from course_lib.core.progress import bar
 from course_lib.core.summary import load_summary
 from course_lib.core.summary import summarise as summarise_seeds
+from course_lib.core.threads import set_count as set_torch_threads
 from course_lib.lr import dqn_baseline, short_range, src_protocol, success
 from course_lib.lr.cell import JacoCell, JacoConfig
 from course_lib.lr.dqn_protocol import (
@@ -102,7 +102,7 @@ def run(seed: int, report: Report, protocol: DQNProtocol = DQNProtocol()) -> dic
     budgets = {_key(m): m * budget for m in p.multiples}
     cell = JacoCell(render_table=False)
     if p.retrain_predictor:
-        torch.set_num_threads(p.src.threads)  # σ's fit depends on the count: lr-src's
+        set_torch_threads(p.src.threads)  # σ's fit depends on the count: lr-src's
         predictor = src_protocol.train_predictor(cell, seed, p.src)["predictor"]
     else:
         predictor = success.load_predictor(short_range.PREDICTOR_PATH)

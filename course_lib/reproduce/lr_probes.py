@@ -11,6 +11,7 @@ from dataclasses import asdict
 from typing import Any
 
 from course_lib.core import artifacts, papers, seeding
+from course_lib.core.threads import set_count as set_torch_threads
 from course_lib.lr import handover, long_range
 from course_lib.lr.activation import ACTIVATION
 from course_lib.lr.evaluation import heldout_pairs
@@ -71,13 +72,12 @@ def _range_row(v: dict) -> list:
 
 def run(seed: int, report, protocol: ProbeProtocol | None = None) -> dict:
     """Both probes (``protocol``: reduced in tests); writes :data:`RESULTS`' name."""
-    import torch
 
     from course_lib.lr.cell import JacoCell
 
     t0 = time.perf_counter()
     p = protocol or ProbeProtocol()
-    torch.set_num_threads(1)
+    set_torch_threads(1)
     streams = seeding.Streams(seed, STREAMS)
     config = long_range.LRCConfig()
     with JacoCell() as cell:

@@ -14,9 +14,9 @@ import json
 import time
 
 import numpy as np
-import torch
 
 from course_lib.core import artifacts, nfq, papers, q_mlp, saved_policies, seeding
+from course_lib.core.threads import set_count as set_torch_threads
 from course_lib.lr import short_range, success
 from course_lib.lr.cell import JacoCell
 from course_lib.lr.results import GRASP_TESTS as TESTS_FILE
@@ -95,7 +95,7 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     """The whole protocol; writes the artifacts and the report section, returns the figures."""
     t0 = time.perf_counter()
     p = protocol
-    torch.set_num_threads(p.threads)
+    set_torch_threads(p.threads)
     meta = {**versions(seed), "torch_threads": p.threads}
     cell = JacoCell(render_table=False)
     pred = train_predictor(cell, seed, p)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from course_lib.core import seeding, servo
+from course_lib.core.threads import set_count as set_torch_threads
 from course_lib.reproduce.report import Report
 from course_lib.wh import convergence as conv
 from course_lib.wh import mapping_figures as figs
@@ -26,9 +27,8 @@ STREAMS = {"samples 1-D": 1, "weights 1-D": 2, "distorted": 3, "2-D": 4, "oversi
 
 def run(seed: int, report: Report) -> dict:
     import matplotlib.pyplot as plt
-    import torch
 
-    torch.set_num_threads(1)  # tiny networks: one thread is fastest
+    set_torch_threads(1)  # tiny networks: one thread is fastest
     streams = seeding.Streams(seed, STREAMS)
     fit = m1.FitConfig(seed=streams.int_seed("weights 1-D"))
     setup = conv.MappingSetup(seed=streams.int_seed("samples 1-D"), fit=fit)

@@ -37,6 +37,7 @@ from course_lib.core import parallel
 from course_lib.core.headlines import headlines
 from course_lib.core.progress import bar
 from course_lib.core.summary import SUMMARY, load_summary, summarise
+from course_lib.core.threads import set_count as set_torch_threads
 
 LOG = logging.getLogger(__name__)
 
@@ -113,7 +114,6 @@ def run_section(
     ``threads`` torch threads and worker processes; errors are returned. ``needed``: the results
     of the sections whose artifacts it reads (:data:`course_lib.reproduce.NEEDS`); it is not run
     if one of them failed, since it would read the committed artifacts instead."""
-    import torch
 
     from course_lib import reproduce
 
@@ -123,7 +123,7 @@ def run_section(
     if failed:
         error = f"not run: {', '.join(failed)} failed at seed {seed}"
         return SectionResult(section, seed, str(folder), 0.0, error=error)
-    torch.set_num_threads(threads)  # a section may set its own count; the next starts afresh
+    set_torch_threads(threads)  # a section may set its own count; the next starts afresh
     t0 = time.perf_counter()
     log_path = folder / f"log-{section}.txt"
     with open(log_path, "w") as log, contextlib.redirect_stderr(log), _workers(threads):

@@ -9,9 +9,9 @@ versions).
 from __future__ import annotations
 
 import matplotlib
-import torch
 
 from course_lib.core import artifacts, papers
+from course_lib.core.threads import set_count as set_torch_threads
 from course_lib.reproduce.report import Report
 from course_lib.wh import results
 from course_lib.wh.experiment import run_experiment
@@ -39,7 +39,7 @@ def provenance(seed: int) -> dict:
 
 def run(seed: int, report: Report, config: WHConfig | None = None) -> dict:
     """The section at full size (``config``: the WH protocol, reduced in tests)."""
-    torch.set_num_threads(1)
+    set_torch_threads(1)
     matplotlib.use("Agg")
     config = config or WHConfig()
     result, arrays = run_experiment(config, seed=seed, progress=True)

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 from course_lib.core import nets, servo
+from course_lib.core.threads import set_count as set_torch_threads
 from course_lib.vision import blobs
 from course_lib.wh.cell import WHCell
 from course_lib.wh.mappings import NetworkMapping, Normaliser
@@ -17,7 +17,7 @@ def bench() -> dict[str, float]:
     """``python -m course_lib bench``: one servo step of the WH cell and its parts (ms)."""
     from course_lib.core.timing import timeit
 
-    torch.set_num_threads(1)
+    set_torch_threads(1)
     config = WHConfig()
     cell = WHCell()
     rng = np.random.default_rng(0)
