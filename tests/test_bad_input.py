@@ -316,8 +316,6 @@ def test_predictor_cost_fields():
     from course_lib.lr.env import PredictorCost
 
     for kw, name in [
-        ({"step_cost": math.inf}, "step_cost"),
-        ({"threshold": math.nan}, "threshold"),
         ({"heights": (0.08, math.nan)}, "heights"),
         ({"success": 0.5}, "success"),
     ]:

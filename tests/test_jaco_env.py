@@ -185,5 +185,5 @@ def test_bad_arguments_raise():
         JacoGraspEnv(cost=0.01)
     with pytest.raises(ValueError, match="max_steps"):
         JacoGraspEnv(max_steps=0)
-    with pytest.raises(ValueError, match="threshold"):
-        PredictorCost(threshold=1.5)
+    with pytest.raises(TypeError, match="threshold"):
+        PredictorCost(threshold=0.9)  # θ is σ's own (SuccessConfig.threshold), not the cost's

@@ -21,6 +21,11 @@ def hand_distance(hand: np.ndarray | None) -> float:
     return float(np.max(np.abs(np.asarray(hand, dtype=float))))
 
 
+def inside(distances: np.ndarray, limit: float = ACTIVATION) -> np.ndarray:
+    """Elementwise :func:`in_activation_area` of hand distances (max_i |ι_i^H|; inf: unseen)."""
+    return np.asarray(distances, dtype=float) <= limit
+
+
 def in_activation_area(hand: np.ndarray | None, limit: float = ACTIVATION) -> bool:
     """True if the object is seen with max_i |ι_i^H| ≤ ``limit`` on both axes (LR §IV-A)."""
     return hand_distance(hand) <= limit

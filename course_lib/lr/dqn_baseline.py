@@ -119,9 +119,8 @@ def make_env(
     """The SRC's training environment (:func:`course_lib.lr.short_range.train_src`'s cost,
     starts and cell config) as DQN learns on it: (wrapped env, the JacoGraspEnv inside, its
     state scaling)."""
-    cfg = predictor.config
     base = JacoGraspEnv(
-        cost=PredictorCost(predictor, cfg.threshold, cfg.step_cost, heights),
+        cost=PredictorCost(predictor, heights),
         config=cell_config,
         max_steps=max_steps,
     )

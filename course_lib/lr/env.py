@@ -86,21 +86,28 @@ class PredictorCost:
     success: Callable[[np.ndarray], float | np.ndarray] = (
         _never  # σ: hand point (ι_x^H, ι_y^H) → [0, 1]
     )
-    threshold: float = THETA  # θ (LR §VI-A)
-    step_cost: float = STEP_COST  # cost of a step outside the goal (LR §VI-A)
     heights: tuple[float, float] | None = None  # m: τ_z range where σ's verdict counts (ours)
 
     def __post_init__(self):
         validate.function(self.success, "success", "hand point (2,) -> σ in [0, 1]")
-        validate.real(self.threshold, "threshold", low=0.0, high=1.0, open_low=True)
-        validate.positive(self.step_cost, "step_cost")
         check_heights(self.heights)
+
+    @property
+    def threshold(self) -> float:
+        """θ (LR §VI-A): σ's own (``SuccessConfig.threshold``); THETA for a bare function."""
+        config = getattr(self.success, "config", None)
+        return float(config.threshold) if config is not None else THETA
+
+    @property
+    def step_cost(self) -> float:
+        """The cost of a step outside the goal (LR §VI-A): σ's own, as :attr:`threshold`."""
+        config = getattr(self.success, "config", None)
+        return float(config.step_cost) if config is not None else STEP_COST
 
     @classmethod
     def of(cls, predictor: SuccessPredictor) -> PredictorCost:
-        """The cost a trained predictor defines: its σ, θ, step cost and height range."""
-        cfg = predictor.config
-        return cls(predictor, cfg.threshold, cfg.step_cost, predictor.heights)
+        """The cost a trained predictor defines: its σ (with its θ and step cost) and heights."""
+        return cls(predictor, predictor.heights)
 
     def __call__(self, obs: Observation) -> tuple[float, bool]:
         sigma = float(self.success(np.asarray(obs.hand)))

@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from course_lib.core import q_mlp
+from course_lib.lr.success import THETA
 from course_lib.lr.types import Cell
 
 A_Z_COLOURS = ListedColormap(["tab:blue", "black", "tab:red"])  # a_z = −1, 0, +1
@@ -87,7 +88,7 @@ def plot_policy_maps(
     maps: Sequence[PolicyMap],
     jacobians: Sequence[np.ndarray],
     predictor: Any,
-    threshold: float = 0.95,
+    threshold: float = THETA,
     panel_inches: float = 3.6,
 ):
     """Per height (columns): the greedy action as arrows of the bowl's image motion, coloured by

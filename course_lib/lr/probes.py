@@ -29,7 +29,7 @@ import numpy as np
 from course_lib.core import seeding, validate
 from course_lib.core.progress import bar
 from course_lib.lr import combined, evaluation, handover, long_range
-from course_lib.lr.activation import ACTIVATION, in_activation_area
+from course_lib.lr.activation import ACTIVATION, in_activation_area, inside
 from course_lib.lr.types import Cell
 
 STREAMS = {
@@ -151,7 +151,7 @@ def _range(hand: list[float | None]) -> dict:
         "min": float(d.min()),
         "median": float(np.median(d)),
         "max": float(d.max()) if np.all(np.isfinite(d)) else None,
-        "fraction_below_0_9": float(np.mean(d < ACTIVATION)),
+        "fraction_below_0_9": float(np.mean(inside(d))),
         "not_visible": int(np.sum(~np.isfinite(d))),
     }
 
@@ -230,8 +230,8 @@ def fig6_probes(
             for d in r["hand_distance"]
         ]
     )
-    outside = offsets[hands > ACTIVATION]
-    inside = offsets[hands <= ACTIVATION]
+    outside = offsets[~inside(hands)]
+    within = offsets[inside(hands)]
     return {
         "grid_bowl_xy": grid.tolist(),
         "grid_start_xyz": starts.tolist(),
@@ -239,7 +239,7 @@ def fig6_probes(
         "train_pairs": sizes,
         "bound_first_reached_at_bias_cm": float(crossed[0]) if crossed else None,
         "smallest_offset_outside_m": float(outside.min()) if len(outside) else None,
-        "largest_offset_inside_m": float(inside.max()) if len(inside) else None,
+        "largest_offset_inside_m": float(within.max()) if len(within) else None,
     }
 
 
