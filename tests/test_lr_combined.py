@@ -111,7 +111,7 @@ def test_parallel_attempts_equal_the_serial_ones(cell, model):
     image noise): two worker processes return the serial attempts exactly, in job order."""
     short = handover.short_range(cell)
     before = cell.reset().table
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(9)  # five distinct attempts under LR's hand-over (7 repeats one)
     starts = evaluation.random_starts(cell, 5, rng)
     bowls = evaluation.random_bowls(cell, 5, 0.05, rng)
     jobs = [

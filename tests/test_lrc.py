@@ -88,6 +88,38 @@ def test_save_and_load_round_trip(trained, tmp_path):
     assert again.config == model.config and again.metadata["seed"] == 0
 
 
+def test_arrays_round_trip_for_the_workbook(trained):
+    model, _, held = trained
+    again = long_range.LongRangeController.from_arrays(model.arrays(chapter="07"))
+    np.testing.assert_array_equal(again.predict(held.table), model.predict(held.table))
+    assert again.metadata["chapter"] == "07"
+    broken = {k: v for k, v in model.arrays().items() if k != "p0"}
+    with pytest.raises(Exception, match="p0"):
+        long_range.LongRangeController.from_arrays(broken)
+
+
+def test_a_numpy_rprop_step_trains_the_lrc_as_torch_does(trained):
+    from course_lib.course.checks import ch05
+
+    model, train, held = trained
+    ours = long_range.train_lrc(train, SMALL, step=ch05.reference_rprop_step)
+    np.testing.assert_allclose(ours.history, model.history, rtol=1e-4)
+    err = long_range.prediction_error(ours, held)
+    assert np.median(err) < 0.005, err
+    with pytest.raises(ValueError, match="step"):
+        long_range.train_lrc(train, SMALL, step=lambda *a: (a[0],))
+
+
+def test_carry_pairs_is_collect_pairs_after_its_reset():
+    a = long_range.collect_pairs(FakeCell(), SMALL, n=40)
+    cell = FakeCell()
+    path = long_range.sweep_path(SMALL, 40)
+    cell.reset(tool_xyz=(*path[0], SMALL.height), bowl_xy=path[0])
+    b = long_range.carry_pairs(cell, path, SMALL.height, np.asarray(SMALL.area) / 2)
+    np.testing.assert_array_equal(a.table, b.table)
+    np.testing.assert_array_equal(a.tool, b.tool)
+
+
 def test_predict_rejects_bad_points(trained):
     model = trained[0]
     with pytest.raises(ValueError, match="non-finite"):

@@ -134,6 +134,7 @@ HEADLINES: dict[str, tuple[Headline, ...]] = {
         Headline(
             "combined_success_rate_immediate_handover", "combined success, LR's immediate hand-over"
         ),
+        Headline("combined_success_rate_settle_first", "combined success, settle first (ablation)"),
     ),
     "lr-probes": (
         Headline(

@@ -13,7 +13,7 @@ import numpy as np
 from course_lib.core import seeding, validate
 from course_lib.core.progress import bar
 from course_lib.lr import combined, long_range
-from course_lib.lr.activation import ACTIVATION
+from course_lib.lr.activation import inside
 from course_lib.lr.attempts import (
     AttemptJob,
     attempt_jobs,
@@ -21,6 +21,7 @@ from course_lib.lr.attempts import (
     summarise_attempts,
 )
 from course_lib.lr.handover import ShortRange
+from course_lib.lr.handover_rule import rule_name
 from course_lib.lr.types import Cell
 
 
@@ -172,7 +173,7 @@ def train_and_evaluate_lrc(
         "grid_start_xyz": starts.tolist(),
         "hand_distance": [float(d) if np.isfinite(d) else None for d in dist],
         "max_hand_distance": float(dist.max()) if len(finite) == len(dist) else float("inf"),
-        "fraction_below_0_9": float(np.mean(dist < ACTIVATION)),
+        "fraction_below_0_9": float(np.mean(inside(dist))),
         "move_time_s": [m.time for m in moves],
         "settled_fraction": float(np.mean([m.settled for m in moves])),
     }
@@ -203,9 +204,8 @@ def combined_experiments(
     bowls = random_bowls(cell, protocol.attempts, protocol.bowl_y, rng)
     groups["combined"] = attempt_jobs(starts, bowls)
     groups["oracle"] = attempt_jobs(starts, bowls, oracle=True)
-    groups["immediate"] = attempt_jobs(
-        starts, bowls, config=combined.CombinedConfig(settle_first=False)
-    )
+    ablation = combined.CombinedConfig(settle_first=not combined.CombinedConfig().settle_first)
+    groups["ablation"] = attempt_jobs(starts, bowls, config=ablation)  # the other hand-over rule
 
     # Paired designs: every radius, error size and noise level sees the same situations.
     rng = seeding.Streams(seed, STREAMS).rng("pursuit")
@@ -249,9 +249,9 @@ def combined_experiments(
     res: dict[str, Any] = {
         "starts": starts.tolist(),
         "bowls": bowls.tolist(),
-        "combined": done["combined"],
+        "combined": {**done["combined"], "rule": rule_name(combined.CombinedConfig().settle_first)},
         "oracle": done["oracle"],
-        "immediate": done["immediate"],
+        "ablation": {**done["ablation"], "rule": rule_name(ablation.settle_first)},
     }
     pursuit = {}
     for r in protocol.radii:

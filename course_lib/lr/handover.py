@@ -4,12 +4,14 @@ the true bowl position (it cheats; the speed bound of the oracle uses the same p
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from course_lib.lr import combined
+from course_lib.lr.long_range import LongRangeController
 from course_lib.lr.types import Cell, HandObservation
 
 
@@ -110,3 +112,94 @@ def descent_time(cell: Cell) -> float:
         float(np.ceil(max(cell.tool_position[2] - cfg.grasp_height, 0.0) / hop - 1e-9))
         * cfg.control_period
     )
+
+
+def kept_system(
+    sigma: dict | None, policy: dict | None, lrc: dict | None
+) -> tuple[LongRangeController, ShortRange, dict[str, str]]:
+    """Chapter 08's system from the student's kept arrays (``workbook.load_arrays`` of "sigma",
+    "src_policy" and "lrc", Chapters 05–07); each part that is None or does not load is the
+    committed one, with a printed note. Returns the LRC, the SRC and, per part, "yours" or
+    "committed"."""
+    from course_lib.core import saved_policies
+    from course_lib.lr import reduced_src, results, short_range, success
+
+    parts: dict[str, str] = {}
+
+    def kept(name: str, arrays: dict | None, build: Callable, committed: Callable):
+        if arrays is not None:
+            try:
+                part = build(arrays)
+                parts[name] = "yours"
+                return part
+            except Exception as e:  # a kept part that does not load falls back, visibly
+                print(f"[{name}] your kept arrays do not load ({e!r}): using the committed one.")
+        parts[name] = "committed"  # (workbook.load_arrays said that none was kept)
+        return committed()
+
+    predictor = kept(
+        "sigma",
+        sigma,
+        success.from_arrays,
+        lambda: success.load_predictor(short_range.PREDICTOR_PATH),
+    )
+    q = kept(
+        "src_policy",
+        policy,
+        reduced_src.policy_from_arrays,
+        lambda: saved_policies.load_policy(short_range.POLICY_PATH),
+    )
+    model = kept(
+        "lrc",
+        lrc,
+        LongRangeController.from_arrays,
+        lambda: LongRangeController.load(results.LRC_WEIGHTS),
+    )
+    kind = ", ".join(f"{k}: {v}" for k, v in parts.items())
+    return model, ShortRange(short_range.ShortRangeController(q, predictor), kind), parts
+
+
+class LoopCell:
+    """The cell as Chapter 08's hand-over exercise drives it: ``observe``, ``step(action)``,
+    ``move_to(target)`` for one control period, and ``grasp_test()`` → whether the bowl came
+    along (the calls of ``course_lib.course.checks.ch08.FakeCell``)."""
+
+    def __init__(self, cell: Cell):
+        self.cell = cell
+
+    def observe(self) -> HandObservation:
+        return self.cell.observe()
+
+    def step(self, action) -> HandObservation:
+        return self.cell.step(action)
+
+    def move_to(self, target) -> HandObservation:
+        return self.cell.move_to(target, max_time=self.cell.config.control_period)
+
+    def grasp_test(self) -> bool:
+        return bool(self.cell.grasp_test().success)
+
+
+def loop_attempts(
+    cell: Cell,
+    hand_over: Callable,
+    lrc: LongRangeController,
+    short: ShortRange,
+    starts: np.ndarray,
+    bowls: np.ndarray,
+    progress: Callable | None = None,
+) -> list[tuple[str, list[str]]]:
+    """``hand_over(cell, lrc_target, src_action, should_grasp)`` (Chapter 08's exercise) from
+    each start (x, y, z) with the bowl at each (x, y), on a :class:`LoopCell`: (outcome, modes)
+    per attempt."""
+    starts, bowls = np.asarray(starts, float), np.asarray(bowls, float)
+    if starts.ndim != 2 or starts.shape[1] != 3 or bowls.shape != (len(starts), 2):
+        raise ValueError(f"need starts (n, 3) and bowls (n, 2), got {starts.shape}, {bowls.shape}")
+    src = short.controller
+    out = []
+    items = range(len(starts)) if progress is None else progress(range(len(starts)))
+    for i in items:
+        cell.reset(tool_xyz=starts[i], bowl_xy=bowls[i])
+        outcome, modes = hand_over(LoopCell(cell), lrc.target, src, src.should_grasp)
+        out.append((str(outcome), list(modes)))
+    return out

@@ -201,7 +201,7 @@ class LongRangeController:
 
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "lrc.npz"
-            np.savez(path, **arrays)
+            artifacts.save_npz(path, arrays)
             return cls.load(path)
 
     @classmethod

@@ -39,6 +39,7 @@ from course_lib.lr.evaluation import (
 )
 from course_lib.lr.figures import figure_fig6, figure_pursuit, figure_robustness, figure_times
 from course_lib.lr.handover import ShortRange, short_range
+from course_lib.lr.handover_rule import AT_ONCE, SETTLE, by_rule
 from course_lib.lr.results import COMBINED_COMMAND as COMMAND
 from course_lib.lr.results import COMBINED_RESULTS as RESULTS
 from course_lib.lr.results import LRC_PAIRS, LRC_WEIGHTS
@@ -59,7 +60,10 @@ def headline(lrc_res: dict, comb: dict, short: ShortRange, seconds: float) -> di
         "combined_attempts": comb["combined"]["trials"],
         "combined_success_rate": round(comb["combined"]["success_rate"], 4),
         "combined_mean_time_s": _round(comb["combined"]["mean_time_s"]),
-        "combined_success_rate_immediate_handover": round(comb["immediate"]["success_rate"], 4),
+        "combined_success_rate_immediate_handover": round(
+            by_rule(comb)[AT_ONCE]["success_rate"], 4
+        ),
+        "combined_success_rate_settle_first": round(by_rule(comb)[SETTLE]["success_rate"], 4),
         "oracle_success_rate": round(comb["oracle"]["success_rate"], 4),
         "oracle_mean_time_s": _round(comb["oracle"]["mean_time_s"]),
         "pursuit_success_rate_r10cm": round(r10["success_rate"], 4) if r10 else None,
@@ -161,9 +165,9 @@ def run(
                 figures["combined_success_rate"],
             ],
             [
-                "same, SRC taking over as soon as the bowl is in the activation area",
+                "same, the SRC waiting for the LRC's move to arrive (ablation)",
                 "–",
-                figures["combined_success_rate_immediate_handover"],
+                figures["combined_success_rate_settle_first"],
             ],
             [
                 "combined mean time to finger closure (s)",

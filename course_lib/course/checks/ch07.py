@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 
 from course_lib.course.grading import (
     Case,
+    case_rng,
     check_function,
     check_value,
     close,
@@ -224,4 +228,176 @@ def check_predicted_cover(predicted, quiet=False):
     label = "a camera 30° above the table"
     return check_value(
         "predicted_cover", predicted, expected, relative_error(0.01), label, quiet=quiet
+    )
+
+
+# ---------------------------------------------------------------- carrying the bowl (§3)
+
+CARRY_HOP = 0.012  # m the fake's tool moves per control period at most
+
+
+@dataclass(frozen=True)
+class _FakeConfig:
+    control_period: float = 0.1
+
+
+@dataclass(frozen=True)
+class FakeCarryObservation:
+    table: np.ndarray | None
+    tool: np.ndarray
+
+
+class FakeCarryCell:
+    """A stand-in for the Jaco cell with the calls of :func:`long_range.carry_pairs` and a log.
+
+    ``move_to`` moves the tool at most ``CARRY_HOP`` per control period of ``max_time`` and
+    overshoots the commanded point by ``overshoot`` of the step (a tracking error), so the tool
+    is never exactly where it was sent. The table camera sees the bowl through a perspective
+    map, except where the bowl lies in ``hidden`` (an x interval: the arm in the way).
+    ``set_bowl_xy`` refuses a bowl off its range ``half``, as the real cell does.
+    """
+
+    def __init__(self, tool, half=(0.15, 0.10), hidden=None, overshoot=0.1):
+        self.config = _FakeConfig()
+        self.tool = np.array(tool, float)
+        self.bowl = self.tool[:2].copy()
+        self.half, self.hidden, self.overshoot = np.asarray(half, float), hidden, overshoot
+        self.log: list[tuple] = []
+
+    @property
+    def tool_position(self) -> np.ndarray:
+        return self.tool.copy()
+
+    def move_to(self, xyz, max_time=None) -> FakeCarryObservation:
+        goal = np.asarray(xyz, float)
+        periods = (
+            10**6 if max_time is None else max(1, round(max_time / self.config.control_period))
+        )
+        for _ in range(periods):
+            d = goal - self.tool
+            n = float(np.linalg.norm(d))
+            if n < 1e-9:
+                break
+            move = d if n <= CARRY_HOP else d / n * CARRY_HOP
+            self.tool = self.tool + move * (1 + self.overshoot)
+        self.log.append(("move_to", *np.round(goal, 6), max_time))
+        return self.observe()
+
+    def set_bowl_xy(self, xy) -> None:
+        xy = np.asarray(xy, float)
+        if xy.shape != (2,) or np.any(np.abs(xy) > self.half + 1e-9):
+            raise ValueError(f"bowl_xy {xy} lies off the range ±{self.half}")
+        self.bowl = xy.copy()
+        self.log.append(("set_bowl_xy", *np.round(xy, 6)))
+
+    def observe(self) -> FakeCarryObservation:
+        x, y = self.bowl
+        hidden = self.hidden is not None and self.hidden[0] <= x <= self.hidden[1]
+        table = None if hidden else np.array([x, 0.6 * y + 0.2]) / (1.0 + 0.8 * y + 0.3)
+        self.log.append(("observe",))
+        return FakeCarryObservation(table, self.tool.copy())
+
+
+def carry_scenarios() -> dict[str, dict[str, Any]]:
+    """The fake cells and sweep paths of the check, drawn with ``case_rng`` (fresh ones in the
+    hidden test): a row, a row with a stretch where the arm hides the bowl, and a turn in a
+    corner of the bowl's range, where the tool's overshoot would put the bowl off its range."""
+    rng = case_rng(70)
+    x0, y0 = rng.uniform(-0.12, -0.08), rng.uniform(-0.05, 0.05)
+    dx = rng.uniform(0.008, 0.011)
+    row = [(x0 + dx * k, y0) for k in range(12)]
+    centre = rng.uniform(-0.03, 0.03)
+    y1 = rng.uniform(-0.06, 0.06)
+    hidden_row = [(-0.10 + 0.015 * k, y1) for k in range(14)]
+    sx, sy = rng.choice([-1.0, 1.0], 2)
+    turn = np.array([(0.14, 0.085), (0.145, 0.09), (0.15, 0.095), (0.15, 0.10), (0.145, 0.095)])
+    return {
+        "a row along x": dict(tool=(x0, y0, 0.10), path=row),
+        "the arm hides the bowl for a while": dict(
+            tool=(-0.10, y1, 0.10), path=hidden_row, hidden=(centre - 0.02, centre + 0.02)
+        ),
+        "a turn at a corner of the range": dict(
+            tool=(sx * 0.135, sy * 0.08, 0.10), path=(turn * [sx, sy]).tolist()
+        ),
+    }
+
+
+def run_carry(carry_fn, name: str, scenarios: dict | None = None):
+    """``carry_fn`` on a fresh fake of scenario ``name``: ((table, tool, missed), calls)."""
+    s = dict((scenarios or carry_scenarios())[name])
+    path, tool = s.pop("path"), s.pop("tool")
+    cell = FakeCarryCell(tool, **s)
+    got = carry_fn(cell, np.asarray(path, float), float(tool[2]), cell.half)
+    if isinstance(got, long_range.Pairs):
+        got = (got.table, got.tool, got.missed)
+    return got, cell.log
+
+
+def _same_carry(received, expected) -> bool:
+    try:
+        (table, tool, missed), log = received
+        (t0, p0, m0), log0 = expected
+        table, tool = np.asarray(table, float), np.asarray(tool, float)
+    except (TypeError, ValueError):
+        return False
+    return (
+        table.shape == np.shape(t0)
+        and tool.shape == np.shape(p0)
+        and np.allclose(table, t0, atol=1e-12)
+        and np.allclose(tool, p0, atol=1e-12)
+        and int(missed) == m0
+        and log == log0
+    )
+
+
+def _carry_variant(commanded=False, bowl_first=False, clip=True, stale=False, one_period=True):
+    def carry(cell, path, height, half):
+        period = cell.config.control_period if one_period else None
+        table, tool, missed, last = [], [], 0, None
+        for p in path:
+            if bowl_first:
+                cell.set_bowl_xy(np.clip(cell.tool_position[:2], -half, half))
+            cell.move_to((p[0], p[1], height), max_time=period)
+            xy = np.asarray(p, float) if commanded else cell.tool_position[:2]
+            if not bowl_first:
+                cell.set_bowl_xy(np.clip(xy, -half, half) if clip else xy)
+            obs = cell.observe()
+            seen = obs.table if obs.table is not None or not stale else last
+            if seen is None:
+                missed += 1
+                continue
+            last = seen
+            table.append(seen)
+            tool.append(xy if commanded else obs.tool[:2])
+        return np.reshape(table, (-1, 2)), np.reshape(tool, (-1, 2)), missed
+
+    return carry
+
+
+@exercise(
+    CHAPTER,
+    reference=lambda: long_range.carry_pairs,
+    forbid=("course_lib.lr.long_range.collect_pairs",),
+    wrong=[
+        lambda: _carry_variant(commanded=True),  # records where the tool was sent, not where it is
+        lambda: _carry_variant(bowl_first=True),  # the bowl lags one frame behind the tool
+        lambda: _carry_variant(clip=False),  # a bowl off its range at the corner
+        lambda: _carry_variant(stale=True),  # a hidden bowl recorded at its last table point
+        lambda: _carry_variant(one_period=False),  # waits for each point instead of one period
+    ],
+)
+def check_carry_pairs(carry_fn, quiet=False):
+    """LR §VII's pairs by carrying the bowl, on a fake cell: the pairs, the misses, every call."""
+    scenarios = carry_scenarios()
+    cases = [
+        Case((name,), run_carry(long_range.carry_pairs, name, scenarios), name)
+        for name in scenarios
+    ]
+    return check_function(
+        "carry_pairs",
+        lambda name: run_carry(carry_fn, name, scenarios),
+        cases,
+        _same_carry,
+        show_inputs=False,
+        quiet=quiet,
     )
