@@ -17,11 +17,13 @@ prints one line, ``NONCE STATUS: where``, which the hidden region asserts on.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 import json
 import secrets
 import sys
+import types
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -75,40 +77,77 @@ def _raising(path: str, original: Callable) -> Callable:
     return guard
 
 
+_GUARD = "__course_lib_hidden_guard__"  # the name the swapped code calls in a module's globals
+_GUARDS: dict[int, Callable] = {}
+
+
+def _dispatch(ident: int, args: tuple, kwargs: dict) -> Any:
+    return _GUARDS[ident](*args, **kwargs)
+
+
+def _swap_code(func: types.FunctionType, path: str) -> Callable[[], None]:
+    """Make ``func`` itself raise (its code replaced), so that every reference to it does, in a
+    dict or a dataclass as well as under another name; returns the undo."""
+    original = types.FunctionType(
+        func.__code__, func.__globals__, func.__name__, func.__defaults__, func.__closure__
+    )
+    original.__kwdefaults__ = func.__kwdefaults__
+    ident = id(func)
+    _GUARDS[ident] = _raising(path, original)
+    scope: dict[str, Any] = {}
+    exec(f"def guard(*args, **kwargs):\n    return {_GUARD}({ident}, args, kwargs)", scope)
+    code, had = func.__code__, _GUARD in func.__globals__
+    func.__globals__[_GUARD] = _dispatch
+    func.__code__ = scope["guard"].__code__
+
+    def undo() -> None:
+        func.__code__ = code
+        _GUARDS.pop(ident, None)
+        if not had:
+            func.__globals__.pop(_GUARD, None)
+
+    return undo
+
+
 @contextmanager
 def swapped(paths: tuple[str, ...]) -> Iterator[None]:
-    """Replace each callable in ``paths`` (and every alias of it in loaded course_lib and SciPy
-    modules, e.g. a ``from x import f``) by one that raises while the student's answer runs."""
-    undo: list[tuple[Any, str, Any]] = []
+    """Make each callable in ``paths`` raise while the student's answer runs. A Python function
+    has its code replaced (every alias of it raises); anything else (a compiled method) is
+    replaced on its owner and under every alias in loaded course_lib and SciPy modules."""
+    undo: list[Callable[[], None]] = []
     try:
         for path in paths:
             owner, attr, obj = _resolve(path)
             raw = inspect.getattr_static(owner, attr)
+            func = raw.__func__ if isinstance(raw, (classmethod, staticmethod)) else raw
+            if isinstance(func, types.FunctionType) and not func.__closure__:
+                undo.append(_swap_code(func, path))
+                continue
             if isinstance(raw, (classmethod, staticmethod)):
                 new: Any = type(raw)(_raising(path, raw.__func__))
             else:
                 new = _raising(path, obj)
-            undo.append((owner, attr, raw))
+            undo.append(functools.partial(setattr, owner, attr, raw))
             setattr(owner, attr, new)
             for name, module in list(sys.modules.items()):
                 if module is None or not name.startswith(("course_lib", "scipy")):
                     continue
                 for alias, value in list(vars(module).items()):
                     if value is obj and module is not owner:
-                        undo.append((module, alias, value))
+                        undo.append(functools.partial(setattr, module, alias, value))
                         setattr(module, alias, new)
         yield
     finally:
-        for owner, attr, raw in reversed(undo):
-            setattr(owner, attr, raw)
+        for step in reversed(undo):
+            step()
 
 
-def grade(key: str, answer: Any, seed: int | None = None) -> grading.CheckResult:
+def grade(key: str, answer: Any, seed: int | None = None, swap: bool = True) -> grading.CheckResult:
     """The hidden test's verdict on ``answer`` to exercise ``key`` in this process: the check on
     cases drawn from ``seed`` (default: from the operating system), with the forbidden
-    callables raising while the answer runs."""
+    callables raising while the answer runs (unless ``swap`` is False)."""
     ex = exercise(key)
-    with swapped(forbidden(ex)):
+    with swapped(forbidden(ex) if swap else ()):
         return _run(ex, answer, seed)
 
 

@@ -77,12 +77,19 @@ def _motion_cases() -> list[Case]:
         ("step limit of 5", _atan_mapping(1.1, 0.17), _pan_sense, 0.3, 0.05, 1e-9, 5),
         ("start at the stable point", _linear(0.4, 3.0), linear_sense, 0.0, 0.5, 1e-8, 50),
     ]  # fmt: skip
+    rng = grading.case_rng(21)
+    for k in range(2):
+        a, b = rng.uniform(0.8, 1.2), rng.uniform(0.05, 0.3)
+        x0, rho = rng.uniform(-0.4, 0.6), rng.uniform(0.05, 0.9)
+        specs.append((f"pan camera, drawn ({k + 1})", _atan_mapping(a, b), _pan_sense, x0, rho,
+                      1e-9, int(rng.integers(5, 300))))  # fmt: skip
     return [Case(tuple(args), reference_recursive_motion(*args), label) for label, *args in specs]
 
 
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_recursive_motion,
+    forbid=("course_lib.core.servo.recursive_motion",),
     wrong=[
         lambda: _loop(lambda x, m, rho: x + m),  # sends the whole motion: ρ ignored
         lambda: _loop(lambda x, m, rho: x - rho * m),  # moves against the recalled motion
@@ -130,12 +137,28 @@ def _stable_cases() -> list[Case]:
         Case((lambda s: s**3 + s - 2, -5.0, 5.0), 1.0, "s³ + s − 2"),
         Case((_linear(0.4, 3.2), 0.0, 10.0), 3.2, "0.4·(s − 3.2)"),
         Case((lambda s: math.tanh(s - 0.3), -50.0, 20.0), 0.3, "tanh(s − 0.3): flat far out"),
+        *_drawn_zeros(),
+    ]
+
+
+def _drawn_zeros() -> list[Case]:
+    rng = grading.case_rng(22)
+    a, b, c = rng.uniform(0.8, 1.2), rng.uniform(0.05, 0.3), rng.uniform(-10, 10)
+    roots = np.roots([1.0, 0.0, 1.0, -c])  # s³ + s − c rises: one real root
+    cubic_root = float(roots[np.argmin(np.abs(roots.imag))].real)
+    return [
+        Case((_atan_mapping(a, b), -320.0, 320.0), F * math.tan(b / a), "a drawn a·atan − b"),
+        Case((lambda s, c=c: s**3 + s - c, -5.0, 5.0), cubic_root, "a drawn s³ + s − c"),
     ]
 
 
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_stable_pattern,
+    forbid=tuple(
+        f"scipy.optimize.{name}"
+        for name in ("brentq", "brenth", "bisect", "ridder", "toms748", "newton", "root_scalar")
+    ),
     wrong=[
         lambda: lambda mapping, low, high: 0.5 * (low + high),
         lambda: _grid_zero,  # 1001-point grid: not precise enough
@@ -186,6 +209,11 @@ def _rho_cases() -> list[Case]:
     for world, c, s0, label in ((pan, 0.002, 200.0, "F = 400"), (wide, 0.003, -150.0, "F = 300")):
         f_ = world.focal
         cases.append(Case((_linear(c, s0), world), 2 * f_ / (c * (f_**2 + s0**2)), label))
+    rng = grading.case_rng(23)
+    a, b = rng.uniform(0.8, 1.2), rng.uniform(0.05, 0.3)
+    cases.append(Case((_atan_mapping(a, b), pan), 2.0 / a, "a drawn a·atan(s/F) − b"))
+    c, s0 = rng.uniform(0.001, 0.004), rng.uniform(-200, 200)
+    cases.append(Case((_linear(c, s0), pan), 2 * F / (c * (F**2 + s0**2)), "a drawn line"))
     return cases
 
 

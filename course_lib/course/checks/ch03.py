@@ -49,11 +49,21 @@ def _probe(shift):
 # ---------------------------------------------------------------- 1. output shift (eq. 6)
 
 
+def _drawn(n: int, seed: int) -> list[tuple]:
+    """(mapping, goal, probes) drawn with grading.case_rng: cases the visible check fixes."""
+    rng = grading.case_rng(seed)
+    return [
+        (_f1, rng.uniform(-200, 200, 1), list(rng.uniform(-300, 300, (n, 1)))),
+        (_f2, rng.uniform(-100, 150, 2), list(rng.uniform(-150, 200, (n, 2)))),
+    ]
+
+
 def _output_cases() -> list[Case]:
     cases = []
     for f, goal, probes in (
         (_f1, np.array([150.0]), PROBES_1),
         (_f2, np.array([90.0, 70.0]), PROBES_2),
+        *_drawn(2, 31),
     ):
         for s in [goal, *probes]:
             cases.append(Case((f, goal, s), f(s) - f(goal), f"{f.__name__}, S = {s.tolist()}"))
@@ -86,9 +96,11 @@ def check_output_shift(answer, quiet: bool = False) -> grading.CheckResult:
 
 def _input_cases() -> list[Case]:
     cases = []
+    refs = {_f1: np.array([S_REF_1]), _f2: S_REF_2}
     for f, goal, ref, probes in (
         (_f1, np.array([150.0]), np.array([S_REF_1]), PROBES_1),
         (_f2, np.array([90.0, 70.0]), S_REF_2, PROBES_2),
+        *((f, g, refs[f], p) for f, g, p in _drawn(2, 32)),
     ):
         for s in [goal, *probes]:
             cases.append(
@@ -157,7 +169,25 @@ def _stable_point_cases() -> list[Case]:
         Case((_f1, -320.0, 320.0), np.array([S_REF_1]), "monotonic: one stable point"),
         Case((lambda s: s**2 + 1, -5.0, 5.0), np.array([]), "no zero crossing"),
         Case((lambda s: 0.3 - s, -5.0, 5.0), np.array([]), "one zero, wrong slope"),
+        *_drawn_cubics(),
     ]
+
+
+def _drawn_cubics() -> list[Case]:
+    """c·(s − r1)(s − r2)(s − r3) with drawn roots: stable where the slope is > 0."""
+    rng = grading.case_rng(33)
+    cases = []
+    for k, c in enumerate((1.0, -1.0)):
+        r = np.sort(rng.uniform(-4, 4, 3))
+        r[1] = max(r[1], r[0] + 0.5)  # apart enough for any grid-based search
+        r[2] = max(r[2], r[1] + 0.5)
+        stable = r[[0, 2]] if c > 0 else r[[1]]
+
+        def cubic(s, r=r, c=c):
+            return c * (s - r[0]) * (s - r[1]) * (s - r[2])
+
+        cases.append(Case((cubic, -5.0, 6.0), stable, f"a cubic with drawn roots ({k + 1})"))
+    return cases
 
 
 @grading.exercise(
@@ -190,7 +220,18 @@ def _rho_cases() -> list[Case]:
         Case((rot, np.eye(2)), 1.0, "complex eigenvalues 1 ± i"),
         Case((jf, jg), servo.largest_stable_rho(jf, jg), "2×3 times 3×2"),
         Case((np.diag([1.0, -1.0]), np.eye(2)), 0.0, "a wrong sign: no stable ρ"),
+        *_drawn_jacobians(),
     ]
+
+
+def _drawn_jacobians() -> list[Case]:
+    rng = grading.case_rng(34)
+    cases = []
+    for k in range(3):
+        jf = rng.normal(size=(2, 3))
+        jg = np.linalg.pinv(jf) @ (np.eye(2) + 0.6 * rng.normal(size=(2, 2)))
+        cases.append(Case((jf, jg), servo.largest_stable_rho(jf, jg), f"drawn 2×3, 3×2 ({k + 1})"))
+    return cases
 
 
 def _by_modulus(jf, jg):
@@ -259,6 +300,10 @@ def _steps_cases() -> list[Case]:
         ((1.2, 0.2, 1.0), "nothing to shrink"),
         ((0.05, 0.7, 50.0), "a tiny loop gain: many steps"),
     ]
+    rng = grading.case_rng(35)
+    for k in range(4):
+        args = (rng.uniform(0.3, 2.0), rng.uniform(0.1, 1.2), float(10 ** rng.uniform(1, 6)))
+        specs.append((tuple(float(a) for a in args), f"drawn gain and ratio ({k + 1})"))
     return [Case(args, _simulated_steps(*args), label) for args, label in specs]
 
 
@@ -289,16 +334,19 @@ def check_steps_to_converge(answer, quiet: bool = False) -> grading.CheckResult:
 
 @grading.exercise(
     CHAPTER,
-    reference=lambda: lambda: 19,
-    wrong=[lambda: lambda: 10, lambda: lambda: 1, lambda: lambda: 38],
+    reference=lambda: lambda rho: int(np.ceil(np.log(0.5 / 1e-6) / -np.log(abs(1 - rho)))),
+    wrong=[
+        lambda: lambda rho: 19,  # the count at ρ = 0.5, for every ρ
+        lambda: lambda rho: int(np.ceil(np.log(0.5 / 1e-6) / -np.log(rho))),  # ρ, not 1 − ρ
+        lambda: lambda rho: int(np.ceil(np.log(0.5 / 1e-6) / rho)),  # e^{−ρ}, continuous time
+    ],
+    forbid=("course_lib.course.checks.ch03.reference_steps_to_converge",),
 )
 def check_predicted_steps(answer, quiet: bool = False) -> grading.CheckResult:
-    """Predict, then run: steps at k = 1, ρ = 0.5 from a 0.5 rad motion down to 1e-6 rad."""
-    return grading.check_value(
-        "predicted_steps",
-        answer,
-        reference_steps_to_converge(1.0, 0.5, 0.5 / 1e-6),
-        _same_count,
-        "k = 1, ρ = 0.5, 0.5 rad → 1e-6 rad",
-        quiet=quiet,
+    """Predict, then run: ``answer(rho)`` → steps at k = 1 from a 0.5 rad motion down to 1e-6 rad,
+    at the prose's ρ = 0.5, at ρ = 0.2 and at drawn scale factors."""
+    rhos = [0.5, 0.2, *np.round(grading.case_rng(36).uniform(0.1, 1.9, 2), 3)]
+    cases = [Case((float(r),), _simulated_steps(1.0, r, 0.5 / 1e-6), f"ρ = {r:g}") for r in rhos]
+    return grading.check_function(
+        "predicted_steps", answer, cases, _same_count, show_inputs=False, quiet=quiet
     )

@@ -58,20 +58,19 @@ def _pixel_corners(patch, bright):  # pixel centres at k + 0.5
 
 
 def _centroid_cases() -> list[Case]:
-    rng = np.random.default_rng(404)
+    rng = grading.case_rng(404)
     cases = []
-    for _ in range(4):
+    for k in range(4):
         cx, cy, r = rng.uniform(12, 28), rng.uniform(10, 22), rng.uniform(3, 7)
         patch = disc_patch(cx, cy, r)
-        cases.append(
-            Case((patch, 200.0), blob_centroid(patch, 200.0), f"disc at ({cx:.2f}, {cy:.2f})")
-        )
+        cases.append(Case((patch, 200.0), blob_centroid(patch, 200.0), f"disc {k + 1}"))
     return cases
 
 
 @grading.exercise(
     CHAPTER,
     reference=lambda: blob_centroid,
+    forbid=("scipy.ndimage.center_of_mass",),
     wrong=[
         lambda: binary_centroid,
         lambda: _row_col,
@@ -123,12 +122,17 @@ def _step_cases() -> list[Case]:
         ("both large", [1.0, -0.5, 0.8, -0.02, 0.01, 0.03]),
         ("rotation about one axis", [0.0, 0.0, 0.3, 0.0, 0.0, 0.0]),
     ]
+    rng = grading.case_rng(41)
+    for k in range(3):
+        scale = np.r_[[0.02] * 3, [2e-3] * 3] * 10 ** rng.uniform(-1, 1, 6)
+        motions.append((f"a drawn motion ({k + 1})", list(rng.normal(size=6) * scale)))
     return [Case((np.array(m),), step(np.array(m)), label) for label, m in motions]
 
 
 @grading.exercise(
     CHAPTER,
     reference=lambda: servo_runs.WHStep(),
+    forbid=("course_lib.wh.servo_runs.WHStep.__call__",),
     wrong=[
         lambda: _componentwise,
         lambda: _rpy_scaled,
@@ -156,7 +160,7 @@ def _network() -> mappings.NetworkMapping:
 
 def _shift_cases() -> list[Case]:
     f = _network()
-    rng = np.random.default_rng(44)
+    rng = grading.case_rng(44)
     s_goal = rng.normal(0, 5, 12) + 50
     cases = [Case((f, s_goal, s_goal), np.zeros(6), "at S_g the shifted network is zero")]
     for i in range(3):
@@ -168,6 +172,7 @@ def _shift_cases() -> list[Case]:
 @grading.exercise(
     CHAPTER,
     reference=lambda: lambda f, s_goal: lambda s: f(s) - f(s_goal),
+    forbid=("course_lib.core.servo.output_shift",),
     wrong=[
         lambda: lambda f, s_goal: lambda s: f(s - s_goal),  # shifts the input, not eq. 6
         lambda: lambda f, s_goal: lambda s: f(s_goal) - f(s),  # sign flipped
@@ -203,7 +208,7 @@ def reference_observed_directions(jacobian, rtol):
 
 def _with_singular_values(values, rows, seed):
     """A rows × 6 matrix with the given singular values and random orthonormal bases."""
-    rng = np.random.default_rng(seed)
+    rng = grading.case_rng(seed)
     u, _ = np.linalg.qr(rng.normal(size=(rows, rows)))
     v, _ = np.linalg.qr(rng.normal(size=(6, 6)))
     sigma = np.zeros((rows, 6))
@@ -223,12 +228,31 @@ def _direction_cases() -> list[Case]:
             (_with_singular_values([3.3, 2.6, 2.2, 0.9, 0.7, 0.5], 12, 4), 0.05), 6, "12 × 6: full"
         ),
         Case((_with_singular_values(images, 8, 5), 0.005), 6, "8 × 6 with rtol 0.005"),
+        *_drawn_direction_cases(),
     ]
+
+
+def _drawn_direction_cases() -> list[Case]:
+    """Drawn counts of strong directions (singular values ≥ 0.2 × the largest) among weak ones
+    (≤ 0.01 × it), so that rtol = 0.05 separates them."""
+    rng = grading.case_rng(46)
+    cases = []
+    for k in range(3):
+        strong = int(rng.integers(1, 7))
+        top = 10 ** rng.uniform(-2, 2)
+        values = np.r_[
+            top, top * rng.uniform(0.2, 1, strong - 1), top * rng.uniform(0, 0.01, 6 - strong)
+        ]
+        rows = int(rng.choice([6, 8, 12]))
+        j = _with_singular_values(np.sort(values)[::-1], rows, 47 + k)
+        cases.append(Case((j, 0.05), strong, f"drawn {rows} × 6 ({k + 1})"))
+    return cases
 
 
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_observed_directions,
+    forbid=("numpy.linalg.matrix_rank",),
     wrong=[
         lambda: lambda j, rtol: int(np.linalg.matrix_rank(j)),  # the default tolerance: 6
         lambda: lambda j, rtol: int(min(np.shape(j))),  # the shape, not the rank
