@@ -27,7 +27,7 @@ import numpy as np
 from course_lib.core import validate
 
 Vector = np.ndarray
-Mapping = Callable[[Vector], Any]
+MotionMap = Callable[[Vector], Any]  # a mapping: sensor pattern → motion (WH §II)
 
 
 class SensorFault(Exception):
@@ -121,7 +121,7 @@ def _sensed_range(sensed_range: Any) -> tuple[Vector, Vector] | None:
 
 
 def recursive_motion(
-    mapping: Mapping,
+    mapping: MotionMap,
     sense: Callable[[Any], Any],
     start: Any,
     move: Callable[[Any, Vector], Any] | None = None,
@@ -246,7 +246,7 @@ def _sensor_rows(s: Any, n: int) -> np.ndarray:
     return a
 
 
-def input_shift(mapping: Mapping, s_goal: Any, s_ref_learned: Any) -> Callable[[Any], Vector]:
+def input_shift(mapping: MotionMap, s_goal: Any, s_ref_learned: Any) -> Callable[[Any], Vector]:
     """f''(S) = f'(S − S_g + S'_ref) (eq. 5): the stable pattern moves from S'_ref to S_g.
 
     The returned mapping takes one S (n,) or rows (k, n), as ``mapping`` does.
@@ -261,7 +261,7 @@ def input_shift(mapping: Mapping, s_goal: Any, s_ref_learned: Any) -> Callable[[
     return shifted
 
 
-def output_shift(mapping: Mapping, s_goal: Any) -> Callable[[Any], Vector]:
+def output_shift(mapping: MotionMap, s_goal: Any) -> Callable[[Any], Vector]:
     """f''(S) = f'(S) − f'(S_g) (eq. 6): the stable pattern moves to S_g."""
     s_goal = as_vector(s_goal, "s_goal")
     m0 = as_vector(mapping(s_goal), "f'(s_goal)")
@@ -328,7 +328,7 @@ def largest_stable_rho(jf: Any, jg: Any) -> float:
 
 
 def sensed_jacobians(
-    mapping: Mapping, sense: Callable[[Vector], Any], position: Any, eps: float = 1e-6
+    mapping: MotionMap, sense: Callable[[Vector], Any], position: Any, eps: float = 1e-6
 ) -> tuple[np.ndarray, np.ndarray]:
     """(J_f, J_g) at ``position`` for an additive world (move = position + ΔM).
 
