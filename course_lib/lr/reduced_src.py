@@ -41,8 +41,8 @@ STREAMS = {"q weights": 1, "episodes": 2, "eval starts": 3}  # course_lib.core.s
 class ReducedSRC:
     """The reduced protocol's sizes (LR §VI-C's full sizes in brackets)."""
 
-    episodes: int = 100  # alternating greedy / ε-greedy episodes (LR: 300)
-    offline_updates: int = 60  # updates on the stored data afterwards (LR: 1000)
+    episodes: int = 120  # alternating greedy / ε-greedy episodes (LR: 300)
+    offline_updates: int = 100  # updates on the stored data afterwards (LR: 1000)
     keep_policies: int = 10  # the controller acts on the mean Q of the last ones (LR: picks 1)
     bowl_x: float = 0.0  # m: the one bowl position of training and evaluation (LR: three)
     eval_starts: int = 20  # fresh starts in the activation area, bowl at ``bowl_x``
