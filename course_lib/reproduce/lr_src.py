@@ -101,7 +101,23 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     pred = train_predictor(cell, seed, p)
     predictor = pred["predictor"]
     predictor.heights = gate(p)
-    cfg = pred["predictor"].config
+    _save_predictor(report, pred, meta)
+    t_pred = time.perf_counter()
+    config, result, env = _train(predictor, seed, p)
+    t_nfq = time.perf_counter()
+    ev = _evaluate(cell, result, predictor, seed, p)
+    seconds = (t_pred - t0, t_nfq - t_pred, time.perf_counter() - t_nfq)
+    figures = _headline(pred, config, result, ev, p, cell.config.control_period, seconds)
+    traj = _save_results(report, meta, figures, pred, config, result, ev)
+    _text(report, p, pred, config, result, figures, ev, traj)
+    cell.close()
+    env.close()
+    return figures
+
+
+def _save_predictor(report: Report, pred: dict, meta: dict) -> None:
+    """σ and its grasp tests, into the report's artifacts."""
+    predictor = pred["predictor"]
     predictor.save(
         report.artifact(short_range.PREDICTOR_PATH.name),
         {
@@ -111,8 +127,10 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         },
     )
     success.save_grasp_tests(report.artifact(TESTS_FILE.name), pred["train"], pred["held"], meta)
-    t_pred = time.perf_counter()
 
+
+def _train(predictor: success.SuccessPredictor, seed: int, p: SRCProtocol):
+    """Step 2: NFQ's episodes and offline updates on σ's cost (LR §VI-C)."""
     streams = seeding.Streams(seed, STREAMS)
     config = dataclasses.replace(p.nfq, seed=streams.int_seed("q weights"))
     result, env = short_range.train_src(
@@ -122,8 +140,14 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         progress=progress,
         cell_config=p.training_cell,
     )
-    t_nfq = time.perf_counter()
+    return config, result, env
 
+
+def _evaluate(
+    cell: JacoCell, result, predictor: success.SuccessPredictor, seed: int, p: SRCProtocol
+):
+    """Steps 3–4: LR's selection, the SRC on fresh starts, and Fig. 5's map."""
+    streams = seeding.Streams(seed, STREAMS)
     sel = select_policy(cell, result, predictor, seed, p)
     single = sel["policy"]
     q = q_mlp.MeanQ([q_function(result, w) for w in result.policies]) if p.act_on_mean else single
@@ -140,9 +164,14 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         lr_choice = short_range.ShortRangeController(single, predictor)
         single_final = evaluate(cell, lr_choice, finals, "LR")
     fmap = failure_map(cell, controller, p)
-    t_eval = time.perf_counter()
+    return {"sel": sel, "q": q, "final": final, "single_final": single_final, "fmap": fmap}
 
-    interaction = sum(e["steps"] for e in result.episodes) * cell.config.control_period
+
+def _headline(pred: dict, config, result, ev: dict, p: SRCProtocol, period: float, seconds):
+    """The section's figures (the sweep's headlines among them)."""
+    sel, final, single_final, fmap = ev["sel"], ev["final"], ev["single_final"], ev["fmap"]
+    cfg = pred["predictor"].config
+    interaction = sum(e["steps"] for e in result.episodes) * period
     figures = {
         "predictor_samples": len(pred["train"]),
         "predictor_heldout_samples": len(pred["held"]),
@@ -167,10 +196,18 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
         "fig5_starts_in_activation_area": int(fmap["active"].sum() * len(p.map_bowls)),
         "interaction_time_s": round(interaction, 1),
         "predictor_interaction_s": round(pred["train"].sim_time + pred["held"].sim_time, 1),
-        "predictor_seconds": round(t_pred - t0, 1),
-        "nfq_seconds": round(t_nfq - t_pred, 1),
-        "evaluation_seconds": round(t_eval - t_nfq, 1),
+        "predictor_seconds": round(seconds[0], 1),
+        "nfq_seconds": round(seconds[1], 1),
+        "evaluation_seconds": round(seconds[2], 1),
     }
+    return figures
+
+
+def _save_results(report: Report, meta: dict, figures: dict, pred: dict, config, result, ev: dict):
+    """The SRC's policy and the results file; returns the trajectories shown."""
+    sel, q, final, single_final, fmap = (
+        ev[k] for k in ("sel", "q", "final", "single_final", "fmap")
+    )
     meta_policy = {**meta, "policy": figures["src_policy"], "lr_selection_index": sel["best"]}
     meta_policy["nfq_config"] = nfq.config_dict(config)
     meta_policy["src_success_rate"] = figures["src_success_rate"]
@@ -200,6 +237,13 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
             indent=1,
         )
     )
+    return traj
+
+
+def _text(report: Report, p: SRCProtocol, pred: dict, config, result, figures: dict, ev, traj):
+    """The report section's text, figures and tables."""
+    cfg = pred["predictor"].config
+    sel, fmap = ev["sel"], ev["fmap"]
     report.text(
         f"""
 {len(pred["train"])} real grasp tests (tool {p.heights[0]}–{p.heights[1]} m above the table,
@@ -246,6 +290,3 @@ signal) counted only at tool heights {gate(p) or "any"} m. Time: predictor
         ],
         caption="Headline figures beside LR §VI-D's",
     )
-    cell.close()
-    env.close()
-    return figures
