@@ -28,12 +28,25 @@ def _cost_cases() -> list[Case]:
         Case((sig, 0.95, 0.01), np.array([0.01, 0.01, 0.01, 0.0, 0.0, 0.0]), "θ = 0.95"),
         Case((sig, 0.5, 0.01), np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.0]), "θ = 0.5 (exactly σ)"),
         Case((sig, 0.99, 0.02), np.array([0.02] * 5 + [0.0]), "θ = 0.99, cost 0.02"),
+        *_drawn_costs(),
     ]
+
+
+def _drawn_costs() -> list[Case]:
+    rng = grading.case_rng(51)
+    cases = []
+    for k in range(2):
+        theta, step_cost = float(rng.uniform(0.3, 0.99)), float(rng.uniform(0.001, 0.1))
+        sig = np.r_[rng.uniform(0, 1, 7), theta]  # one state exactly at θ
+        expected = np.where(sig >= theta, 0.0, step_cost)
+        cases.append(Case((sig, theta, step_cost), expected, f"drawn θ and cost ({k + 1})"))
+    return cases
 
 
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_cost,
+    forbid=("course_lib.lr.success.cost",),
     wrong=[
         lambda: lambda s, t, c: np.where(np.asarray(s) > t, 0.0, c),  # σ = θ is not a success
         lambda: lambda s, t, c: np.where(np.asarray(s) >= t, c, 0.0),  # costs swapped
@@ -58,16 +71,32 @@ def _pr_cases() -> list[Case]:
     sig = np.array([0.99, 0.97, 0.95, 0.96, 0.5, 0.2, 0.1, 0.99])
     real = np.array([True, True, False, False, True, False, False, True])
     return [
-        Case((sig, real, 0.95), (3 / 5, 3 / 4), "θ = 0.95: 5 predicted, 3 of them real"),
+        Case((sig, real, 0.95), (3 / 5, 3 / 4), "θ = 0.95"),
         Case((sig, real, 0.98), (1.0, 2 / 4), "θ = 0.98"),
         Case((sig, real, 0.4), (4 / 6, 4 / 4), "θ = 0.4"),
         Case((sig[:3], real[:3], 0.96), (1.0, 1.0), "three tests"),
+        *_drawn_tests(),
     ]
+
+
+def _drawn_tests() -> list[Case]:
+    """Drawn grasp tests: precision = successes among σ ≥ θ, recall = σ ≥ θ among successes."""
+    rng = grading.case_rng(52)
+    cases = []
+    for k in range(2):
+        sig = rng.uniform(0, 1, 60)
+        real = rng.uniform(0, 1, 60) < sig
+        theta = float(rng.uniform(0.3, 0.8))
+        hit = sig >= theta
+        expected = (float(real[hit].mean()), float(hit[real].mean()))
+        cases.append(Case((sig, real, theta), expected, f"60 drawn tests ({k + 1})"))
+    return cases
 
 
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_precision_recall,
+    forbid=("course_lib.lr.success.precision_recall",),
     wrong=[
         lambda: lambda s, y, t: reference_precision_recall(s, y, t)[::-1],  # swapped
         lambda: lambda s, y, t: reference_precision_recall(np.asarray(s) - 1e-12, y, t),  # >
@@ -99,7 +128,7 @@ def _highest_safe(sigma, grasped, thetas, target):
 
 
 def _theta_cases() -> list[Case]:
-    rng = np.random.default_rng(5)
+    rng = grading.case_rng(5)
     sig = rng.uniform(0, 1, 400)
     real = rng.uniform(0, 1, 400) < sig**3  # success grows likelier with σ
     thetas = [0.5, 0.7, 0.8, 0.9, 0.95, 0.99]
@@ -207,7 +236,7 @@ def _rprop_cases() -> list[Case]:
         Case(by_hand, expected, "by hand: grow, flip, zero, Δmax"),
         Case(floor, floor_expected, "sign flips at a tiny step: Δmin"),
     ]
-    rng = np.random.default_rng(8)
+    rng = grading.case_rng(8)
     a, b, x0 = rng.uniform(0.5, 2, 5), rng.uniform(-1, 1, 5), rng.uniform(-2, 2, 5)
     for lr, etas, sizes, n in [
         (0.1, (0.5, 1.2), (1e-6, 50.0), 40),
@@ -240,6 +269,7 @@ def _rprop_wrong(no_skip=False, magnitude=False, swapped=False, no_clip=False, a
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_rprop_step,
+    forbid=("torch.optim.Rprop.step", "torch.optim.rprop.rprop"),
     wrong=[
         lambda: _rprop_wrong(no_skip=True),  # moves after a sign flip (Rprop+ without backtrack)
         lambda: _rprop_wrong(magnitude=True),  # step × gradient: Rprop uses only its sign

@@ -29,7 +29,7 @@ def reference_pattern_targets(q_next, costs, outcomes, gamma):
 
 
 def _target_cases() -> list[Case]:
-    rng = np.random.default_rng(6)
+    rng = grading.case_rng(6)
     q_next = rng.uniform(0.05, 0.6, (6, 27))
     costs = np.array([0.01, 0.01, 0.0, 0.01, 0.0, 0.01])
     outcomes = np.array([nfq.CONTINUE, nfq.FAILURE, nfq.GOAL, nfq.CONTINUE, nfq.GOAL, 2])
@@ -62,6 +62,7 @@ def _targets_wrong(goal_bootstraps=False, failure_terminal=False, use_max=False,
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_pattern_targets,
+    forbid=("course_lib.core.nfq.targets",),
     wrong=[
         lambda: _targets_wrong(goal_bootstraps=True),  # the goal is not terminal
         lambda: _targets_wrong(failure_terminal=True),  # failure ends at its step cost
@@ -94,7 +95,18 @@ def _successor_cases() -> list[Case]:
     return [
         Case((s, s2, o), expected, "two failures among four"),
         Case((s[:1], s2[:1], o[:1]), s2[:1], "no failure: nothing changes"),
+        *_drawn_successors(),
     ]
+
+
+def _drawn_successors() -> list[Case]:
+    rng = grading.case_rng(61)
+    s = rng.uniform(-1, 1, (8, 3))
+    o = rng.choice([nfq.CONTINUE, nfq.FAILURE, nfq.GOAL], 8)
+    s2 = rng.uniform(-1, 1, (8, 3))
+    s2[o == nfq.FAILURE] = np.nan  # the failure state is not observed
+    expected = np.where((o == nfq.FAILURE)[:, None], s, s2)
+    return [Case((s, s2, o), expected, "eight drawn transitions")]
 
 
 @grading.exercise(
@@ -123,18 +135,19 @@ def reference_greedy_direction(q_values):
 
 
 def _greedy_cases() -> list[Case]:
-    rng = np.random.default_rng(7)
+    rng = grading.case_rng(7)
     cases = []
-    for best in (0, 13, 5, 21, 26):
+    for k, best in enumerate((0, 13, 5, 21, 26, *rng.integers(0, 27, 2))):
         q = rng.uniform(0.2, 0.5, 27)
         q[best] = 0.1
-        cases.append(Case((q,), action_to_direction(best), f"best action {best}"))
+        cases.append(Case((q,), action_to_direction(int(best)), f"Q-values {k + 1}"))
     return cases
 
 
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_greedy_direction,
+    forbid=("course_lib.lr.env.action_to_direction",),
     wrong=[
         lambda: lambda q: action_to_direction(int(np.argmax(q))),  # argmax: rewards, not costs
         lambda: lambda q: q_mlp.directions_3d()[np.argmin(q)][::-1],  # z fastest read as x
@@ -188,6 +201,10 @@ def _episode_cases() -> list[Case]:
         (_leftward, 0.2, 3, 18, 40, "ε = 0.2, leaving the view"),
         (_toward_goal, 1.0, 4, 8, 6, "ε = 1: every action random, 6-step limit"),
     ]
+    rng = grading.case_rng(62)
+    for k, eps in enumerate((0.2, 0.5)):
+        seeds = (int(n) for n in rng.integers(0, 10_000, 2))
+        spec.append((_toward_goal, eps, *seeds, 40, f"ε = {eps}, drawn seeds ({k + 1})"))
     cases = []
     for q, eps, rng_seed, env_seed, steps, label in spec:
         args = (cfg, q, eps, rng_seed, env_seed, steps)
@@ -242,6 +259,7 @@ def _episode_wrong(argmax=False, explore_if_above=False, reward=False, no_stop=F
 @grading.exercise(
     CHAPTER,
     reference=lambda: reference_epsilon_greedy_episode,
+    forbid=("course_lib.core.nfq.run_episode",),
     wrong=[
         lambda: _episode_wrong(argmax=True),  # greedy on rewards: argmax of a cost
         lambda: _episode_wrong(explore_if_above=True),  # explores with probability 1 − ε
