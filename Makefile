@@ -8,7 +8,7 @@ export MUJOCO_GL ?= egl
 # make lab's kernels draw inline figures.
 LAB_ARGS ?= notebooks/
 
-.PHONY: test test-kernels test-browser reproduce lab release clean-venv
+.PHONY: test test-kernels test-browser reproduce lab release book clean-venv
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -32,7 +32,7 @@ test: $(STAMP)
 KERNEL_SKIP := test_lab_environment test_wheel test_nbgrader test_grade_cli test_release \
 	test_sweep test_animation test_grading test_paths test_readme_figures test_bad_input \
 	test_rotations test_ibvs test_wh_cell test_jaco_cell test_cobweb test_rotation_figures \
-	test_mapping_figures test_policy_map test_threshold_view test_camera_error
+	test_mapping_figures test_policy_map test_threshold_view test_camera_error test_book
 test-kernels: $(STAMP)
 	MPLBACKEND=Agg MKL_ENABLE_INSTRUCTIONS=SSE4_2 $(PY) -m pytest -n 2 -q -p no:cacheprovider \
 		$(foreach t,$(KERNEL_SKIP),--ignore=tests/$(t).py) tests
@@ -48,6 +48,14 @@ test-browser: $(STAMP)
 ## make lab: open the course in JupyterLab (inline figures even if the shell exports MPLBACKEND)
 lab: $(STAMP)
 	env -u MPLBACKEND $(VENV)/bin/jupyter lab $(LAB_ARGS)
+
+## make book: the course as a website in _build/html/ (open _build/html/index.html): every
+## chapter executed from solutions/ through jupyter-cache (_build/.jupyter_cache), so a rebuild
+## reruns only the chapters whose code changed; a chapter that fails fails the build with its
+## traceback. Inline figures: MPLBACKEND is cleared as for make lab.
+book: $(STAMP)
+	env -u MPLBACKEND $(VENV)/bin/sphinx-build -W --keep-going -b html -c book . _build/html
+	@echo "book: open _build/html/index.html"
 
 ## make release: regenerate notebooks/ from solutions/
 release: $(STAMP)
