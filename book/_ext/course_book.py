@@ -74,8 +74,8 @@ def _write_if_changed(path: Path, text: str) -> None:
 
 def reproduce_page() -> str:
     """The Markdown page of headline figures over seeds, from the committed sweep summary."""
+    from course_lib.core.summary import SUMMARY, load_summary
     from course_lib.course import readme_figures
-    from course_lib.reproduce.sweep import SUMMARY, load_summary
 
     return "\n".join(
         [
