@@ -1,20 +1,36 @@
-"""Command line: ``python -m course_lib {reproduce,release,grade,bench} ...``."""
+"""Command line: ``python -m course_lib {reproduce,release,grade,bench,build-kernel} ...``."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 
 
 def _reproduce(args: argparse.Namespace) -> int:
     from course_lib import reproduce
+    from course_lib.core import paths
 
     try:
         sections = reproduce.resolve(args.target)
     except ValueError as exc:
         print(exc, file=sys.stderr)
         return 2
+    if args.address is not None and args.seeds is None:
+        print(
+            "--address joins a Ray cluster for a sweep: give --seeds too (e.g. --seeds 0-4),"
+            " or leave --address out to run here",
+            file=sys.stderr,
+        )
+        return 2
+    if args.update_artifacts:
+        try:
+            paths.committed_data()  # an installed course: refused before anything runs
+        except paths.CheckoutNotFound as exc:
+            print(exc, file=sys.stderr)
+            return 2
     if args.seeds is not None:
         return _sweep(args)
     if len(sections) > 1:
@@ -22,12 +38,25 @@ def _reproduce(args: argparse.Namespace) -> int:
     if args.ray_cpus is not None:
         print("--ray-cpus is for a run of several sections or seeds (Ray)", file=sys.stderr)
         return 2
+    _one_section_threads()
     results = reproduce.run(
         args.target, seed=args.seed, root=args.out, update_artifacts=args.update_artifacts
     )
     if args.json:
         print(reproduce.dumps(results))
     return 0
+
+
+def _one_section_threads() -> None:
+    """A section run alone takes the cores that are free (``parallel.free_cores``) for its torch
+    threads and worker pools, as a sweep's Ray task takes its share; a section that sets its
+    own count (lr-src's protocol) still does."""
+    from course_lib.core import parallel
+    from course_lib.core import threads as torch_threads
+
+    threads = parallel.free_cores()
+    torch_threads.set_count(threads)
+    os.environ.setdefault(parallel.ENV, str(threads))
 
 
 def _sections(args: argparse.Namespace) -> int:
@@ -112,6 +141,7 @@ def _grade(args: argparse.Namespace) -> int:
             out=args.out,
             notebook_timeout=args.notebook_timeout,
             case_timeout=args.case_timeout,
+            cell_timeout=args.cell_timeout,
         )
     except (ValueError, paths.CheckoutNotFound) as exc:
         print(f"grade: {exc}", file=sys.stderr)
@@ -137,6 +167,24 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _build_kernel(args: argparse.Namespace) -> int:
+    from course_lib.core import fused_rprop
+
+    targets = list(fused_rprop.TARGETS) if args.target == "all" else [args.target]
+    status = 0
+    for target in targets:
+        try:
+            path = fused_rprop.build(target)
+        except fused_rprop.BuildError as exc:
+            print(f"build-kernel: {exc}; NFQ fits will use torch operations", file=sys.stderr)
+            status = 1
+            continue
+        info = fused_rprop.info(fused_rprop.load(path))
+        print(f"fused NFQ kernel ({target}): {path}")
+        print("  {compiler}; {flags}; {target}".format(**info))
+    return status
+
+
 def _seed(text: str) -> int:
     """argparse type of ``--seed``: an integer ≥ 0 (numpy's SeedSequence refuses negatives)."""
     try:
@@ -145,6 +193,17 @@ def _seed(text: str) -> int:
         raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {value}")
+    return value
+
+
+def _seconds(text: str) -> float:
+    """argparse type of a time limit: a finite number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got {text!r}")
     return value
 
 
@@ -207,14 +266,33 @@ def main(argv: list[str] | None = None) -> int:
         help="folder of the released notebooks the submissions came from"
         " (default: the checkout's notebooks/)",
     )
-    p.add_argument("--notebook-timeout", type=float, default=600.0, help="seconds per notebook")
-    p.add_argument("--case-timeout", type=float, default=30.0, help="seconds per check case")
+    p.add_argument("--notebook-timeout", type=_seconds, default=600.0, help="seconds per notebook")
+    p.add_argument(
+        "--cell-timeout",
+        type=_seconds,
+        help="seconds per cell (default: batch_grade.CELL_TIMEOUT, which the course's"
+        " nbgrader_config.py gives nbgrader as Execute.timeout)",
+    )
+    p.add_argument("--case-timeout", type=_seconds, default=30.0, help="seconds per check case")
     p.set_defaults(func=_grade)
 
     p = sub.add_parser("readme", help="write the README's headline figures from the sweep summary")
     p.add_argument("--check", action="store_true", help="exit 1 if the README is stale")
     p.add_argument("--readme", help="the README to write (default: the checkout's)")
     p.set_defaults(func=_readme)
+
+    p = sub.add_parser(
+        "build-kernel",
+        help="compile the fused NFQ fit's C kernel into the cache (make's install step runs it)",
+    )
+    p.add_argument(
+        "--target",
+        choices=["native", "x86-64-v3", "all"],
+        default="native",
+        help="native: this processor's build, the one fits use (default); x86-64-v3: the AVX2"
+        " build that bench also times",
+    )
+    p.set_defaults(func=_build_kernel)
 
     p = sub.add_parser("bench", help="measure the cells' and learners' speed")
     p.add_argument("--json", action="store_true")

@@ -676,3 +676,105 @@ def test_cli_bench_refuses_an_unknown_benchmark(capsys):
 
     assert cli.main(["bench", "--only", "nosuch"]) == 2
     assert "--only 'nosuch' matches no benchmark" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- the command line and the grader
+
+
+def test_cli_address_needs_seeds(capsys):
+    from course_lib import cli
+
+    assert cli.main(["reproduce", "rotations", "--address", "127.0.0.1:6379"]) == 2
+    assert "--address joins a Ray cluster for a sweep: give --seeds" in capsys.readouterr().err
+
+
+def test_an_installed_course_refuses_to_update_its_artifacts(monkeypatch, tmp_path, capsys):
+    from course_lib import cli, reproduce
+    from course_lib.core import paths
+
+    site = tmp_path / "site-packages"
+    (site / "course_lib").mkdir(parents=True)
+    monkeypatch.setattr(paths, "PACKAGE", site / "course_lib")  # as a wheel installs it
+    monkeypatch.setattr(reproduce, "run", lambda *a, **k: pytest.fail("a section ran"))
+    for extra in ([], ["--seeds", "0-1"]):
+        assert cli.main(["reproduce", "mapping", "--update-artifacts", *extra]) == 2
+        err = capsys.readouterr().err
+        assert "is installed at" in err and "--out DIR" in err, err
+    with raises(paths.CheckoutNotFound, "--update-artifacts"):
+        paths.committed_data()
+
+
+def test_a_single_section_takes_the_free_cores(monkeypatch):
+    import os
+
+    import torch
+
+    from course_lib import cli, reproduce
+    from course_lib.core import parallel
+
+    seen = {}
+    monkeypatch.setattr(os, "getloadavg", lambda: (15.0, 15.0, 15.0))  # a busy machine
+    monkeypatch.delenv(parallel.ENV, raising=False)
+
+    def run(*args, **kwargs):
+        seen["threads"], seen["workers"] = torch.get_num_threads(), parallel.default_workers()
+        return {"mapping": {}}
+
+    monkeypatch.setattr(reproduce, "run", run)
+    before = torch.get_num_threads()
+    try:
+        assert cli.main(["reproduce", "mapping"]) == 0
+    finally:
+        torch.set_num_threads(before)
+        os.environ.pop(parallel.ENV, None)
+    assert seen == {"threads": 1, "workers": 1}
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))  # an idle one: every core
+    assert parallel.free_cores() == parallel.default_workers()
+    monkeypatch.setenv(parallel.ENV, "3")  # the user's choice wins
+    assert parallel.free_cores() == 3
+
+
+@pytest.mark.parametrize("option", ["--notebook-timeout", "--case-timeout", "--cell-timeout"])
+@pytest.mark.parametrize("value", ["inf", "nan", "0", "-5", "soon"])
+def test_cli_grade_refuses_bad_time_limits(tmp_path, capsys, option, value):
+    from course_lib import cli
+
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["grade", str(tmp_path), option, value])
+    assert exit_.value.code == 2 and f"argument {option}: must be a" in capsys.readouterr().err
+
+
+def test_grader_limits_and_cases(monkeypatch, tmp_path):
+    from course_lib.course import batch_grade, grading
+
+    monkeypatch.setenv(grading.CASE_TIMEOUT_ENV, "inf")
+    with raises(ValueError, grading.CASE_TIMEOUT_ENV):
+        grading.case_timeout()
+    with raises(ValueError, "cell_timeout"):
+        batch_grade.grade_folder(tmp_path, release=tmp_path, cell_timeout=math.inf)
+    with raises(ValueError, "cases must be a non-empty sequence of Case"):
+        grading.check_function("x", "notfn", [])
+    with raises(validate.ArgumentTypeError, "cases[0]"):
+        grading.check_function("x", len, [(1, 2)])
+    with raises(validate.ArgumentTypeError, "compare"):
+        grading.check_function("x", len, [grading.Case(((),), 0)], compare="close")
+
+
+def test_a_predicted_number_in_a_string_fails():
+    from course_lib.course.checks import ch01
+
+    right = ch01.check_predicted_chord(lambda g: 2 * np.cos(np.radians(g) / 4), quiet=True)
+    assert right.passed
+    as_text = ch01.check_predicted_chord(lambda g: str(2 * np.cos(np.radians(g) / 4)), quiet=True)
+    assert not as_text.passed
+
+
+def test_grade_outside_a_checkout_names_release(monkeypatch, tmp_path):
+    from course_lib.core import paths
+    from course_lib.course import batch_grade
+
+    (tmp_path / "sub" / "alice").mkdir(parents=True)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(paths, "PACKAGE", tmp_path / "site" / "course_lib")
+    with raises(paths.CheckoutNotFound, "(--release DIR)"):
+        batch_grade.grade_folder(tmp_path / "sub")

@@ -150,6 +150,32 @@ def test_notebook_time_limit_and_student_code_outside_the_grader(released, tmp_p
     assert int(pid_file.read_text()) != grader.pid
 
 
+def test_cell_time_limit_is_nbgraders(released, tmp_path):
+    """The per-cell limit ends a slow cell as nbgrader's Execute.timeout would; the course's
+    nbgrader_config.py gives nbgrader the same limit."""
+    from traitlets.config.loader import PyFileConfigLoader
+
+    from course_lib.core import paths
+
+    config = PyFileConfigLoader("nbgrader_config.py", str(paths.checkout_root())).load_config()
+    assert config.Execute.timeout == batch_grade.CELL_TIMEOUT > 30  # nbgrader's default: 30 s
+    sub = tmp_path / "submitted"
+    _submit(sub, "judy", released, ("import time\n\ntime.sleep(60)\n\n" + RIGHT_1, RIGHT_2))
+    out = tmp_path / "grades.csv"
+    done = subprocess.run(
+        [sys.executable, "-m", "course_lib", "grade", str(sub), "--release", str(released)]
+        + ["--out", str(out), "--cell-timeout", "5"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    with out.open() as f:
+        rows = list(csv.DictReader(f))
+    assert [r["status"] for r in rows] == [batch_grade.TIMED_OUT] * 2
+    assert rows[0]["detail"] == "cell 1 ran past the 5 s limit per cell"
+
+
 def test_bad_arguments_are_named(released, tmp_path):
     with pytest.raises(ValueError, match="submissions"):
         batch_grade.grade_folder(tmp_path / "missing", release=released)

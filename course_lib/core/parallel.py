@@ -38,6 +38,17 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
+def free_cores() -> int:
+    """The cores a process run alone should use: ``COURSE_LIB_WORKERS`` if set, else this
+    process's cores less those the other processes keep busy (the 1-minute load average), at
+    least 1. Threads beyond the free cores wait for each other (measured on 2 cores at a load of
+    15: a Chapter 01 learning run took 11–13 s on 1 torch thread, 186–222 s on 2)."""
+    if os.environ.get(ENV) is not None or not hasattr(os, "getloadavg"):
+        return default_workers()
+    cores = default_workers()
+    return max(1, min(cores, round(cores - os.getloadavg()[0])))
+
+
 def thread_share(threads: int, workers: int) -> int:
     """Torch threads for each of ``workers`` processes started by one that has ``threads``: an
     even share, at least 1. Workers whose threads together exceed the cores stall each other

@@ -49,6 +49,20 @@ def checkout_root(start: Path | None = None) -> Path:
     )
 
 
+def committed_data() -> Path:
+    """:data:`DATA` to write into (``reproduce --update-artifacts``): only where the package is a
+    checkout's, whose files git tracks; an installed course's files are never overwritten
+    (:class:`CheckoutNotFound` says what to do instead)."""
+    if not is_checkout(PACKAGE.parent):
+        raise CheckoutNotFound(
+            f"--update-artifacts overwrites the committed artifacts of a checkout, but this course"
+            f" is installed at {PACKAGE}, whose files stay as shipped: leave --update-artifacts"
+            " out (the artifacts go to <out>/artifacts; choose the folder with --out DIR), or"
+            " run from a checkout (pip install -e .)"
+        )
+    return DATA
+
+
 def checkout_dir(name: str, explicit: str | Path | None = None, argument: str = "") -> Path:
     """A checkout-only folder: ``explicit`` if given (it must exist), else ``<checkout>/<name>``."""
     if explicit is not None:
@@ -56,7 +70,11 @@ def checkout_dir(name: str, explicit: str | Path | None = None, argument: str = 
         if not folder.is_dir():
             raise ValueError(f"{argument or name}: {folder} is not a folder")
         return folder
-    folder = checkout_root() / name
+    try:
+        root = checkout_root()
+    except CheckoutNotFound as exc:  # say which option takes the folder
+        raise CheckoutNotFound(f"{exc} (--{argument or name} DIR)") from None
+    folder = root / name
     if not folder.is_dir():
         raise CheckoutNotFound(f"the checkout at {folder.parent} has no {name}/ folder")
     return folder

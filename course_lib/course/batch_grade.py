@@ -28,7 +28,7 @@ from pathlib import Path
 
 import nbformat
 
-from course_lib.core import paths
+from course_lib.core import paths, validate
 from course_lib.course.grading import CASE_TIMEOUT_ENV
 from course_lib.course.release import exercise_key
 
@@ -39,6 +39,9 @@ KERNEL_DIED = "kernel died"
 NO_RELEASE = "no released notebook"
 UNREADABLE = "unreadable notebook"
 REPORT_TIMEOUT = 60  # s for the last cell, which reads the verdicts back (after an interrupt too)
+# s per cell, here and in nbgrader (the checkout's nbgrader_config.py sets Execute.timeout to it):
+# nbgrader's default of 30 s stops Chapter 06's policy evaluation on a busy 2-core machine
+CELL_TIMEOUT = 300.0
 FIELDS = (
     "student",
     "notebook",
@@ -116,11 +119,15 @@ def _error_of(cell: nbformat.NotebookNode) -> str:
 
 
 def execute(
-    nb: nbformat.NotebookNode, workdir: Path, notebook_timeout: float, case_timeout: float
+    nb: nbformat.NotebookNode,
+    workdir: Path,
+    notebook_timeout: float,
+    case_timeout: float,
+    cell_timeout: float = CELL_TIMEOUT,
 ) -> tuple[str, int]:
     """Run every cell of ``nb`` in a fresh kernel (outputs filled in place); errors in cells do
-    not stop the run. On the time limit the kernel is interrupted and the last cell (the one
-    reading the verdicts back) still runs.
+    not stop the run. On a time limit (the notebook's, or one cell's ``cell_timeout``) the
+    kernel is interrupted and the last cell (the one reading the verdicts back) still runs.
 
     Returns (how it ended, index of the first cell not completed): ``""`` and the last cell's
     index when every cell ran, else :data:`TIMED_OUT` or :data:`KERNEL_DIED`.
@@ -148,7 +155,7 @@ def execute(
                 if left <= 0:
                     ended, stopped = TIMED_OUT, index
                     break
-                client.timeout = max(1, int(left))
+                client.timeout = max(1, int(min(left, cell_timeout)))
                 try:
                     client.execute_cell(cell, index)
                 except CellTimeoutError:
@@ -173,6 +180,7 @@ def grade_notebook(
     student: str,
     notebook_timeout: float = 600.0,
     case_timeout: float = 30.0,
+    cell_timeout: float = CELL_TIMEOUT,
 ) -> list[Row]:
     """One row per exercise of ``released`` for one student's submitted notebook."""
     expected = {g.grade_id: g for g in grade_cells(released)}
@@ -199,10 +207,13 @@ def grade_notebook(
     marker = f"@@course_lib.grade.{secrets.token_hex(8)}@@"
     nb.cells = [*cells, _code(_REPORT.format(marker=marker))]
     with tempfile.TemporaryDirectory(prefix="course_lib_grade_") as tmp:
-        ended, stopped_at = execute(nb, Path(tmp), notebook_timeout, case_timeout)
+        t0 = time.monotonic()
+        ended, stopped_at = execute(nb, Path(tmp), notebook_timeout, case_timeout, cell_timeout)
+        whole = time.monotonic() - t0 >= notebook_timeout
     verdicts = _read_verdicts(nb.cells[-1], marker) or {}
     where = f"cell {origin[stopped_at]}" if stopped_at < len(origin) else "the grader's last cell"
-    how = f"ran past {notebook_timeout:g} s" if ended == TIMED_OUT else "killed the kernel"
+    limit = f"{notebook_timeout:g} s" if whole else f"the {cell_timeout:g} s limit per cell"
+    how = f"ran past {limit}" if ended == TIMED_OUT else "killed the kernel"
     rows = []
     for g in expected.values():
         row = Row(student, submission.name, g.key, ERROR, 0.0, g.points)
@@ -244,15 +255,18 @@ def grade_folder(
     out: str | Path = "grades.csv",
     notebook_timeout: float = 600.0,
     case_timeout: float = 30.0,
+    cell_timeout: float | None = None,
 ) -> list[Row]:
     """Grade every submission below ``folder`` against the released notebooks (default: the
-    checkout's ``notebooks/``), write the CSV file ``out`` and return its rows."""
+    checkout's ``notebooks/``), write the CSV file ``out`` and return its rows. Limits in
+    seconds: per notebook, per check case, per cell (None: :data:`CELL_TIMEOUT`)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise ValueError(f"submissions: {folder} is not a folder")
-    for name, value in (("notebook_timeout", notebook_timeout), ("case_timeout", case_timeout)):
-        if not value > 0:
-            raise ValueError(f"{name}: must be > 0 seconds, got {value!r}")
+    cell_timeout = CELL_TIMEOUT if cell_timeout is None else cell_timeout
+    limits = (("notebook_timeout", notebook_timeout), ("case_timeout", case_timeout))
+    for name, value in (*limits, ("cell_timeout", cell_timeout)):
+        validate.positive(value, f"{name} (seconds)")
     released_dir = paths.checkout_dir("notebooks", release, "release")
     found = submissions(folder)
     if not found:
@@ -264,7 +278,9 @@ def grade_folder(
             rows.append(Row(student, path.name, "", NO_RELEASE, 0.0, 0.0, "", str(source)))
             continue
         released = nbformat.read(source, as_version=4)
-        rows += grade_notebook(path, released, student, notebook_timeout, case_timeout)
+        rows += grade_notebook(
+            path, released, student, notebook_timeout, case_timeout, cell_timeout
+        )
     write_csv(rows, Path(out))
     return rows
 

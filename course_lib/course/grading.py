@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from course_lib.core import validate
+
 PASSED = "passed"
 FAILED = "failed"
 NOT_IMPLEMENTED = "not implemented yet"
@@ -128,6 +130,8 @@ def _short(x: Any, limit: int = 160) -> str:
 
 def close(rtol: float = 1e-6, atol: float = 1e-8) -> Callable[[Any, Any], bool]:
     """Comparison: same shape and numerically close (NaN never matches)."""
+    validate.real(rtol, "rtol", low=0.0)
+    validate.real(atol, "atol", low=0.0)
 
     def compare(received: Any, expected: Any) -> bool:
         try:
@@ -158,9 +162,7 @@ def case_timeout() -> float | None:
         seconds = float(text)
     except ValueError:
         raise ValueError(f"{CASE_TIMEOUT_ENV}: expected seconds, got {text!r}") from None
-    if not seconds > 0:
-        raise ValueError(f"{CASE_TIMEOUT_ENV}: must be > 0, got {text!r}")
-    return seconds
+    return validate.positive(seconds, f"{CASE_TIMEOUT_ENV} (seconds a case may run)")
 
 
 @contextmanager
@@ -253,7 +255,13 @@ def check_function(
     quiet: bool = False,
 ) -> CheckResult:
     """Run ``func`` on every case and print a verdict. Stops at the first NotImplementedError."""
-    compare = compare or close()
+    validate.text(name, "name")
+    if isinstance(cases, str | bytes) or not isinstance(cases, Sequence) or not cases:
+        raise ValueError(f"cases must be a non-empty sequence of Case, got {cases!r}")
+    for i, case in enumerate(cases):
+        if not isinstance(case, Case):
+            raise validate.ArgumentTypeError(f"cases[{i}] must be a Case, got {case!r}")
+    compare = validate.function(compare or close(), "compare", "(received, expected) -> bool")
     results: list[CaseResult] = []
     if not callable(func):
         results.append(CaseResult(cases[0], FAILED, func, f"expected a function, got {func!r}"))
@@ -284,8 +292,11 @@ def check_value(
 
 def relative_error(tol: float) -> Callable[[Any, Any], bool]:
     """Comparison for predicted quantities: |received − expected| ≤ tol·|expected|."""
+    validate.real(tol, "tol", low=0.0)
 
     def compare(received: Any, expected: Any) -> bool:
+        if isinstance(received, str | bytes):
+            return False  # a number in a string ('2.0') is no number, though float() reads it
         r, e = float(received), float(expected)
         return math.isfinite(r) and abs(r - e) <= tol * abs(e)
 

@@ -92,7 +92,7 @@ def run(
     of that section's ``run`` (e.g. a reduced ``protocol``)."""
     progress.show_messages()
     root = paths.reports(root)
-    artifacts = paths.DATA if update_artifacts else root / "artifacts"
+    artifacts = paths.committed_data() if update_artifacts else root / "artifacts"
     results: dict[str, dict] = {}
     for section in resolve(name):
         module, title = SECTIONS[section]
