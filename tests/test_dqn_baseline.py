@@ -24,7 +24,7 @@ def predictor():
 
 @pytest.fixture(scope="module")
 def task(predictor):
-    env, base, scaling = dqn_baseline.make_env(predictor, HEIGHTS, max_steps=100)
+    env, base, scaling = dqn_baseline.make_env(predictor, max_steps=100)
     yield env, base, scaling
     env.close()
 
@@ -175,8 +175,8 @@ def test_dqn_draws_its_own_stream_beside_lr_src_s():
 
 
 def test_dqn_trains_in_the_src_s_cell_config():
-    predictor = success.SuccessPredictor()
-    _, base, _ = dqn_baseline.make_env(predictor, (0.08, 0.12), 5, JacoConfig(bowl_uniform=True))
+    predictor = success.SuccessPredictor(heights=(0.08, 0.12))
+    _, base, _ = dqn_baseline.make_env(predictor, 5, JacoConfig(bowl_uniform=True))
     bowls = {round(base.reset(seed=s)[1]["bowl"][0], 4) for s in range(8)}
     base.close()
     assert len(bowls) == 8  # uniform bowl positions, not LR's three

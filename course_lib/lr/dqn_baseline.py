@@ -112,15 +112,14 @@ class SelfTransitionOnFailure(gym.Wrapper):
 
 def make_env(
     predictor: SuccessPredictor,
-    heights: tuple[float, float] | None = None,
     max_steps: int = 100,
     cell_config: JacoConfig | None = None,
 ) -> tuple[gym.Env, JacoGraspEnv, StateScaling]:
-    """The SRC's training environment (:func:`course_lib.lr.short_range.train_src`'s cost,
-    starts and cell config) as DQN learns on it: (wrapped env, the JacoGraspEnv inside, its
-    state scaling)."""
+    """The SRC's training environment (:func:`course_lib.lr.short_range.train_src`'s cost with
+    σ's height gate, starts and cell config) as DQN learns on it: (wrapped env, the JacoGraspEnv
+    inside, its state scaling)."""
     base = JacoGraspEnv(
-        cost=PredictorCost(predictor, heights),
+        cost=PredictorCost.of(predictor),
         config=cell_config,
         max_steps=max_steps,
     )

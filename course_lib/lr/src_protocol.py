@@ -130,7 +130,7 @@ def gate(p: SRCProtocol) -> tuple[float, float] | None:
 
 
 def train_predictor(cell: JacoCell, seed: int, protocol: SRCProtocol) -> dict:
-    """Step 1: grasp tests, σ, and its held-out figures."""
+    """Step 1: grasp tests, σ (with its height gate, :func:`gate`), and its held-out figures."""
     streams = seeding.Streams(seed, STREAMS)
     rng = streams.rng("grasp tests")
     config = dataclasses.replace(protocol.predictor, seed=streams.int_seed("predictor weights"))
@@ -143,7 +143,7 @@ def train_predictor(cell: JacoCell, seed: int, protocol: SRCProtocol) -> dict:
             cell, n, draws, heights=h, progress=progress, accept=accept
         )
 
-    predictor, train, history = success.fit_checked(config, collect)
+    predictor, train, history = success.fit_checked(config, collect, gate(protocol))
     held = success.collect_grasp_tests(cell, config.heldout, rng, heights=h, progress=progress)
     sigma = predictor(held.points)
     precision, recall = success.precision_recall(sigma, held.success, config.threshold)

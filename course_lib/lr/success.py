@@ -274,7 +274,9 @@ def from_arrays(arrays: dict[str, np.ndarray]) -> SuccessPredictor:
 
 
 def fit_checked(
-    config: SuccessConfig, collect: Callable[[int, Callable | None], GraspTests]
+    config: SuccessConfig,
+    collect: Callable[[int, Callable | None], GraspTests],
+    heights: tuple[float, float] | None = None,
 ) -> tuple[SuccessPredictor, GraspTests, np.ndarray]:
     """σ from ``config.samples`` uniform tests, then ``config.checks`` tests of its claims.
 
@@ -284,16 +286,17 @@ def fit_checked(
     initial weights, on all tests (ours; LR §VI-B fit once). Why: a controller acting on σ stops
     at the first state with σ ≥ θ, i.e. on the edge of the region σ claims, where uniform tests
     are thinnest and one net's extrapolation decides; testing where σ claims success labels
-    that edge. Returns (σ, all tests used, the last fit's loss curve).
+    that edge. ``heights``: σ's height gate (:func:`is_goal`). Returns (σ, all tests used, the
+    last fit's loss curve).
     """
     tests = collect(config.samples, None)
-    predictor = SuccessPredictor(config)
+    predictor = SuccessPredictor(config, heights)
     history = predictor.fit(tests.points, tests.success)
     if config.checks:
         first = predictor
         extra = collect(config.checks, lambda p: first(p) >= config.check_level)
         tests = tests.extend(extra)
-        predictor = SuccessPredictor(config)
+        predictor = SuccessPredictor(config, heights)
         history = predictor.fit(tests.points, tests.success)
     return predictor, tests, history
 

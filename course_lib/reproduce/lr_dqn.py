@@ -106,11 +106,12 @@ def run(seed: int, report: Report, protocol: DQNProtocol = DQNProtocol()) -> dic
         predictor = src_protocol.train_predictor(cell, seed, p.src)["predictor"]
     else:
         predictor = success.load_predictor(short_range.PREDICTOR_PATH)
-    gate = p.src.heights if p.src.gate_heights else None
-    predictor.heights = gate  # σ's verdict counts at the SRC protocol's heights
-    env, base, scaling = dqn_baseline.make_env(
-        predictor, gate, p.src.nfq.max_steps, p.src.training_cell
-    )
+    if predictor.heights != src_protocol.gate(p.src):  # the committed σ stores its gate
+        raise ValueError(
+            f"σ's height gate {predictor.heights} is not the SRC protocol's "
+            f"{src_protocol.gate(p.src)}"
+        )
+    env, base, scaling = dqn_baseline.make_env(predictor, p.src.nfq.max_steps, p.src.training_cell)
     config = dqn_baseline.DQNConfig(round(p.exploration * budget), p.threads)
     starts = final_starts(cell, seed, p.src)
     figures: dict[str, Any] = {
@@ -174,7 +175,8 @@ def run(seed: int, report: Report, protocol: DQNProtocol = DQNProtocol()) -> dic
         f"""
 SB3 {stable_baselines3.__version__} DQN at its defaults (ε annealed over
 {config.exploration_steps} transitions, {p.exploration:g} of NFQ's budget) on JacoGraspEnv,
-σ {figures["predictor"]}, height gate {gate} m, ≤ {p.src.nfq.max_steps} steps per episode.
+σ {figures["predictor"]}, height gate {predictor.heights} m, ≤ {p.src.nfq.max_steps} steps per
+episode.
 NFQ's budget: {budget} transitions ({budget * result.control_period / 60:.1f} min of robot time
 at 100 ms). One run of {total} transitions ({result.wall_s:.0f} s wall, {result.cpu_s:.0f} s
 CPU, {figures["dqn_steps_per_cpu_s"]} transitions per CPU second); each kept Q-network

@@ -100,7 +100,6 @@ def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dic
     cell = JacoCell(render_table=False)
     pred = train_predictor(cell, seed, p)
     predictor = pred["predictor"]
-    predictor.heights = gate(p)
     _save_predictor(report, pred, meta)
     t_pred = time.perf_counter()
     config, result, env = _train(predictor, seed, p)
