@@ -26,8 +26,7 @@ STREAMS = {"samples 1-D": 1, "weights 1-D": 2, "distorted": 3, "2-D": 4, "oversi
 
 
 def run(seed: int, report: Report) -> dict:
-    import matplotlib.pyplot as plt
-
+    """The section: Chapter 02's figures, then Chapter 03's, each step writing its part."""
     set_torch_threads(1)  # tiny networks: one thread is fastest
     streams = seeding.Streams(seed, STREAMS)
     fit = m1.FitConfig(seed=streams.int_seed("weights 1-D"))
@@ -38,6 +37,22 @@ def run(seed: int, report: Report) -> dict:
         "s_ref_px": learned.world.s_ref,
         "s_ref_learned_px": learned.s_ref_learned,
     }
+    _fig1(report, setup, learned, files)
+    figures |= _rho_boundary(report, learned, files)
+    figures |= _sign_condition(report, streams, learned, files)
+    two, goal_pos, goals_2d, step_figures = _step_counts(report, streams, learned, files)
+    figures |= step_figures
+    figures |= _paths_2d(report, two, goal_pos, goals_2d, files)
+    figures |= _outside_range(report, streams, files)
+    figures["figure_files"] = files
+    return figures
+
+
+def _fig1(
+    report: Report, setup: conv.MappingSetup, learned: conv.Learned1D, files: list[str]
+) -> None:
+    """WH Fig. 1 recreated, and two recursive runs on the curve (Chapter 02)."""
+    import matplotlib.pyplot as plt
 
     # Fig. 1 and trajectories
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
@@ -50,6 +65,12 @@ def run(seed: int, report: Report) -> dict:
         report.figure(fig, "fig1", "Chapter 02: WH Fig. 1 recreated, and two recursive runs.").name
     )
 
+
+def _rho_boundary(report: Report, learned: conv.Learned1D, files: list[str]) -> dict:
+    """The ρ boundary: predicted by linearisation (WH eqs. 1–4) and observed."""
+    import matplotlib.pyplot as plt
+
+    figures: dict = {}
     # ρ boundary: predicted by linearisation vs observed
     predicted = conv.predicted_rho_limit(learned)
     observed = conv.observed_rho_limit(learned, 0.5 * predicted, 1.5 * predicted, iterations=14)
@@ -80,6 +101,16 @@ def run(seed: int, report: Report) -> dict:
         caption="Chapter 02: stable point and scale-factor boundary",
     )
 
+    return figures
+
+
+def _sign_condition(
+    report: Report, streams: seeding.Streams, learned: conv.Learned1D, files: list[str]
+) -> dict:
+    """The sign condition (WH §II-B) against a mapping with the wrong sign."""
+    import matplotlib.pyplot as plt
+
+    figures: dict = {}
     # sign condition: the counter-example
     bad = conv.distorted_1d(streams.int_seed("distorted"))
     starts = np.linspace(-0.4, 0.8, 25)
@@ -104,6 +135,16 @@ def run(seed: int, report: Report) -> dict:
     figures["distorted_false_stops"] = int(np.sum(np.abs(ends_bad - bad.s_ref_learned) > 1))
     figures["distorted_starts"] = len(starts)
 
+    return figures
+
+
+def _step_counts(
+    report: Report, streams: seeding.Streams, learned: conv.Learned1D, files: list[str]
+) -> tuple:
+    """Steps with eq. 5 and eq. 6, 1-D and 2-D (Chapter 03); also the 2-D world."""
+    import matplotlib.pyplot as plt
+
+    figures: dict = {}
     # Chapter 03: step counts per shift in 1-D and 2-D
     goal_x = np.linspace(-0.35, 0.35, 15)
     goals_1d = learned.world.sense(goal_x)[:, None]
@@ -171,6 +212,16 @@ def run(seed: int, report: Report) -> dict:
         f"{two_['eq5_fewer']:.0%}. The loop gain at the goal explains it (figure above)."
     )
 
+    return two, goal_pos, goals_2d, figures
+
+
+def _paths_2d(
+    report: Report, two, goal_pos: np.ndarray, goals_2d: np.ndarray, files: list[str]
+) -> dict:
+    """Both shifts' paths in 2-D and the n-D step-size condition at one goal."""
+    import matplotlib.pyplot as plt
+
+    figures: dict = {}
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     goals_shown = np.array([[0.05, -0.06], [-0.06, 0.06], [0.0, 0.08]])
     figs.plot_paths_2d(axes, two, goals_shown, np.array([-0.07, -0.08]))
@@ -196,6 +247,14 @@ def run(seed: int, report: Report) -> dict:
         caption=f"Chapter 03: the n-D step-size condition at the goal {goal_pos[0]} m (2-D)",
     )
 
+    return figures
+
+
+def _outside_range(report: Report, streams: seeding.Streams, files: list[str]) -> dict:
+    """Goals outside the training range (WH §II-C's caveat), one net and draws."""
+    import matplotlib.pyplot as plt
+
+    figures: dict = {}
     # goals outside the training range
     wide = conv.oversized_1d(streams.int_seed("oversized"))
     rows = []
@@ -237,7 +296,6 @@ def run(seed: int, report: Report) -> dict:
         f"outside the data was lost by eq. (6) in {figures['outside_goal_eq6_lost_rate']:.0%} "
         f"and by eq. (5) in {figures['outside_goal_eq5_lost_rate']:.0%} of the draws."
     )
-    figures["figure_files"] = files
     return figures
 
 
