@@ -303,8 +303,13 @@ def test_closing_delay_is_counted(model):
     assert times[1] == pytest.approx(times[0] + 0.4)
 
 
-def test_settle_first_is_the_default():
-    assert CombinedConfig().settle_first
+def test_the_default_hand_over_is_the_one_the_committed_draws_choose():
+    from course_lib.lr import handover_rule, results
+
+    draws = handover_rule.paired_draws(results.load_probes(), results.load_combined())
+    rule, _ = handover_rule.verdict(draws)
+    assert handover_rule.rule_name(CombinedConfig().settle_first) == rule
+    assert rule == handover_rule.AT_ONCE  # LR's rule (§IV-A)
 
 
 def test_settle_first_lets_the_lrc_finish_its_move(model):
