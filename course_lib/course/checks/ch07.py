@@ -11,7 +11,6 @@ from course_lib.course.grading import (
     Case,
     case_rng,
     check_function,
-    check_value,
     close,
     exercise,
     relative_error,
@@ -46,15 +45,20 @@ def check_hand_distance(hand_distance, quiet=False):
         Case((np.array([0.6, 0.6]),), 0.6, "not the Euclidean norm"),
         Case((None,), float("inf"), "not visible: infinitely far, never admissible"),
     ]
+    rng = case_rng(71)
+    for k in range(3):
+        h = rng.uniform(-1.2, 1.2, 2)
+        cases.append(Case((h,), float(np.max(np.abs(h))), f"a drawn image point ({k + 1})"))
     return check_function("hand_distance", hand_distance, cases, _same_distance, quiet=quiet)
 
 
 def _affine_cases() -> list[Case]:
-    rng = np.random.default_rng(7)
+    rng = case_rng(7)
     cases = []
     for label, A, b in [
         ("an affine map with an offset", [[0.2, 0.05], [-0.02, 0.4]], [0.03, -0.01]),
         ("a rotation-like map", [[0.0, -0.3], [0.25, 0.0]], [0.0, 0.1]),
+        ("a drawn affine map", rng.uniform(-0.5, 0.5, (2, 2)), rng.uniform(-0.1, 0.1, 2)),
     ]:
         x = rng.uniform(-1, 1, (40, 2))
         M, c = np.asarray(A), np.asarray(b)
@@ -119,6 +123,7 @@ def _shortest_column(J):
 @exercise(
     CHAPTER,
     reference=lambda: lambda J: long_range.worst_direction(J)[0],
+    forbid=("course_lib.lr.long_range.worst_direction",),
     wrong=[lambda: _best_direction, lambda: _shortest_column],
 )
 def check_worst_direction(worst_direction, quiet=False):
@@ -131,6 +136,10 @@ def check_worst_direction(worst_direction, quiet=False):
         Case((R @ np.diag([8.0, 2.0]) @ R.T,), R[:, 1], "a camera turned by 0.4 rad"),
         Case((sheared,), np.linalg.svd(sheared)[2][-1], "a sheared view: not a column of J"),
     ]
+    rng = case_rng(72)
+    for k in range(3):
+        J = rng.normal(size=(2, 2)) * [[4.0, 4.0], [1.0, 1.0]]
+        cases.append(Case((J,), np.linalg.svd(J)[2][-1], f"a drawn view ({k + 1})"))
     return check_function("worst_direction", worst_direction, cases, _same_axis, quiet=quiet)
 
 
@@ -147,15 +156,16 @@ def look_at(eye, target) -> np.ndarray:
     return np.array([right, np.cross(right, view), view])
 
 
-def pinhole_ratio(eye, target, focal=1.0, h=1e-4) -> float:
+def pinhole_ratio(eye, target, focal=1.0, look=None, h=1e-4) -> float:
     """Image motion per table step along the line of sight over that across it, at ``target``.
 
-    A pinhole at ``eye`` looking at the table point ``target`` (z = 0) maps p to
-    focal·(x_c, y_c)/z_c in camera coordinates; the two table steps of length ``h`` are along the
-    horizontal projection of the viewing direction and perpendicular to it.
+    A pinhole at ``eye`` looking at the table point ``look`` (default ``target``; z = 0) maps p
+    to focal·(x_c, y_c)/z_c in camera coordinates; the two table steps of length ``h`` at
+    ``target`` are along the horizontal projection of the line of sight eye → target and
+    perpendicular to it. Off the optical axis (``look`` elsewhere) the ratio is not sin α.
     """
     eye, target = np.asarray(eye, float), np.asarray(target, float)
-    R = look_at(eye, target)
+    R = look_at(eye, target if look is None else np.asarray(look, float))
 
     def image(p):
         c = R @ (p - eye)
@@ -183,10 +193,26 @@ _VIEWS = [
 ]
 
 
+_OFF_AXIS = [
+    ((0.0, -0.8, 0.6), (0.2, 0.15, 0.0), (0.0, 0.0, 0.0), "off the optical axis, to the side"),
+    ((-1.2, 0.3, 0.25), (0.1, -0.05, 0.0), (0.3, 0.2, 0.0), "a low camera, off its axis"),
+]
+
+
 def _cases() -> list[Case]:
+    """On the optical axis the ratio is sin α; off it (``look``) only a camera model gives it."""
     cases = [Case((e, t), np.sin(depression(e, t)), label) for e, t, label in _VIEWS[:3]]
     e, t, label = _VIEWS[3]
     cases.append(Case((e, t), np.sin(depression(e, t)), label, {"focal": 3.0}))
+    rng = case_rng(73)
+    drawn = (
+        (np.r_[rng.uniform(-0.6, 0.6), rng.uniform(-1.2, -0.6), rng.uniform(0.3, 1.5)],
+         np.r_[rng.uniform(-0.15, 0.15, 2), 0.0], np.r_[rng.uniform(-0.3, 0.3, 2), 0.0],
+         "a drawn camera, off its axis")
+        for _ in range(2)
+    )  # fmt: skip
+    for e, t, look, label in [*_OFF_AXIS, *drawn]:
+        cases.append(Case((e, t), pinhole_ratio(e, t, look=look), label, {"look": look}))
     return cases
 
 
@@ -208,26 +234,64 @@ def _tangent(eye, target, focal=1.0):
 
 @exercise(
     CHAPTER,
-    reference=lambda: lambda eye, target, focal=1.0: pinhole_ratio(eye, target, focal),
-    wrong=[lambda: _cosine, lambda: _inverted, lambda: _orthographic, lambda: _tangent],
+    reference=lambda: (
+        lambda eye, target, focal=1.0, look=None: pinhole_ratio(eye, target, focal, look)
+    ),
+    forbid=("course_lib.course.checks.ch07.pinhole_ratio",),
+    wrong=[
+        lambda: _cosine,
+        lambda: _inverted,
+        lambda: _orthographic,
+        lambda: _tangent,
+        lambda: lambda eye, target, focal=1.0, look=None: float(np.sin(depression(eye, target))),
+    ],
 )
 def check_pinhole_ratio(ratio_fn, quiet=False):
-    """The foreshortening of a pinhole view of the table: sin α to first order (§2)."""
+    """The foreshortening of a pinhole view of the table: sin α on the optical axis (§2), and a
+    camera model's ratio off it, where the closed form no longer holds."""
     return check_function("pinhole_ratio", ratio_fn, _cases(), close(1e-3), quiet=quiet)
+
+
+def _relative_or_false(tol: float):
+    compare = relative_error(tol)
+
+    def close_enough(received, expected) -> bool:
+        try:
+            return compare(received, expected)
+        except (TypeError, ValueError):
+            return False
+
+    return close_enough
 
 
 @exercise(
     CHAPTER,
-    reference=lambda: lambda: 2.0,
-    wrong=[lambda: lambda: 0.5, lambda: lambda: 1.0, lambda: lambda: float(np.sqrt(3))],
+    reference=lambda: lambda alpha_deg: 1.0 / np.sin(np.radians(alpha_deg)),
+    wrong=[
+        lambda: lambda alpha_deg: 2.0,  # the value at 30°, for every angle
+        lambda: (
+            lambda alpha_deg: float(np.sin(np.radians(alpha_deg)))
+        ),  # the ratio, not its inverse
+        lambda: lambda alpha_deg: 1.0 / np.cos(np.radians(alpha_deg)),
+    ],
 )
 def check_predicted_cover(predicted, quiet=False):
-    """Predict, then run: how much more table a pixel covers along the line of sight at α = 30°."""
-    eye = (0.0, -np.sqrt(3.0), 1.0)  # 2 m from the target, 30° above the table
-    expected = 1.0 / pinhole_ratio(eye, (0.0, 0.0, 0.0))
-    label = "a camera 30° above the table"
-    return check_value(
-        "predicted_cover", predicted, expected, relative_error(0.01), label, quiet=quiet
+    """Predict, then run: ``predicted(alpha_deg)`` → how much more table a pixel covers along the
+    line of sight than across it, for a camera 2 m from the table point at α above the table:
+    at the prose's 30°, at 60° and at drawn angles."""
+    angles = [30.0, 60.0, *np.round(case_rng(74).uniform(10, 80, 2), 1)]
+    cases = []
+    for a in angles:
+        eye = (0.0, -2 * np.cos(np.radians(a)), 2 * np.sin(np.radians(a)))
+        expected = 1.0 / pinhole_ratio(eye, (0.0, 0.0, 0.0))
+        cases.append(Case((float(a),), expected, f"a camera {a:g}° above the table"))
+    return check_function(
+        "predicted_cover",
+        predicted,
+        cases,
+        _relative_or_false(0.01),
+        show_inputs=False,
+        quiet=quiet,
     )
 
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from course_lib.course.grading import Case, check_function, check_value, equal, exercise
+from course_lib.course.grading import Case, case_rng, check_function, check_value, equal, exercise
 from course_lib.lr import combined
 
 CHAPTER = "08"
@@ -48,6 +48,13 @@ def check_choose_mode(choose_mode, quiet=False):
         Case((np.array([0.95, 0.0]), None), "hold", "near the border and no table point"),
         Case((None, None), "hold", "neither camera sees it: stand still"),
     ]
+    rng = case_rng(80)
+    for k in range(6):
+        hand = rng.uniform(-1.0, 1.0, 2) if k % 3 else None
+        table = rng.uniform(-1.0, 1.0, 2) if k % 2 else None
+        cases.append(
+            Case((hand, table), combined.choose_mode(hand, table), f"drawn points ({k + 1})")
+        )
     return check_function("choose_mode", choose_mode, cases, equal, quiet=quiet)
 
 
@@ -68,6 +75,7 @@ def _swapped(t, radius, omega=0.21, phase=0.0):
 @exercise(
     CHAPTER,
     reference=lambda: _turntable,
+    forbid=("course_lib.lr.combined.Turntable.position",),
     wrong=[lambda: _constant_speed, lambda: _swapped],
 )
 def check_turntable(turntable, quiet=False):
@@ -78,6 +86,15 @@ def check_turntable(turntable, quiet=False):
         Case((10.0, 0.05), 0.05 * np.array([np.cos(2.1), np.sin(2.1)]), "r = 5 cm after 10 s"),
         Case((3.0, 0.08, 0.21, 1.0), 0.08 * np.array([np.cos(1.63), np.sin(1.63)]), "with a phase"),
     ]
+    rng = case_rng(82)
+    for k in range(2):
+        t, r, w, p = (
+            rng.uniform(0, 60),
+            rng.uniform(0.02, 0.1),
+            rng.uniform(0.05, 0.5),
+            rng.uniform(-3, 3),
+        )
+        cases.append(Case((t, r, w, p), _turntable(t, r, w, p), f"a drawn turntable ({k + 1})"))
     return check_function("turntable", turntable, cases, quiet=quiet)
 
 
@@ -102,7 +119,11 @@ def _first_failing(errors, rates, level=0.95):
 @exercise(
     CHAPTER,
     reference=lambda: combined.largest_safe_error,
-    wrong=[lambda: _any_passing, lambda: _first_failing],
+    wrong=[
+        lambda: _any_passing,
+        lambda: _first_failing,
+        lambda: lambda errors, rates, level=0.95: combined.largest_safe_error(errors, rates),
+    ],
 )
 def check_largest_safe_error(largest_safe_error, quiet=False):
     """The largest error up to which every tested size kept ≥ 95 % success (LR §VIII-B)."""
@@ -112,10 +133,30 @@ def check_largest_safe_error(largest_safe_error, quiet=False):
         Case((e, np.array([1, 1, 0.9, 1, 1, 1, 1])), 1.0, "a dip counts, a recovery does not"),
         Case((e, np.ones(7)), 5.0, "never failed: the largest size tested"),
         Case((e, np.array([0.5, 1, 1, 1, 1, 1, 1])), float("nan"), "fails without any error: nan"),
+        Case((e, np.array([1, 1, 0.93, 0.92, 0.85, 0.8, 0.6])), 3.0, "level 0.9", {"level": 0.9}),
+        Case((e, np.array([1, 0.9, 0.85, 0.7, 0.75, 0.5, 0.4])), 2.0, "level 0.8", {"level": 0.8}),
+        *_drawn_levels(),
     ]
     return check_function(
         "largest_safe_error", largest_safe_error, cases, _same_or_nan, quiet=quiet
     )
+
+
+def _drawn_levels() -> list[Case]:
+    """Drawn error sizes, falling success rates and levels (level is an argument, not 0.95)."""
+    rng = case_rng(83)
+    cases = []
+    for k in range(3):
+        e = np.cumsum(rng.uniform(0.2, 1.5, 8))
+        rates = np.clip(1.0 - np.cumsum(rng.uniform(0, 0.08, 8)), 0, 1)
+        level = float(rng.uniform(0.6, 0.97))
+        expected = combined.largest_safe_error(e, rates, level)
+        cases.append(
+            Case(
+                (e, rates), expected, f"drawn sizes ({k + 1}), level {level:.2f}", {"level": level}
+            )
+        )
+    return cases
 
 
 # ---------------------------------------------------------------- Exercise 4: the hand-over loop
@@ -259,9 +300,21 @@ SCENARIOS: dict[str, dict[str, Any]] = {
 }
 
 
-def run_scenario(hand_over_fn, name: str):
+def drawn_scenarios() -> dict[str, dict[str, Any]]:
+    """Starts, bowls and a kick drawn with ``case_rng`` (fresh ones in the hidden test)."""
+    rng = case_rng(84)
+    out: dict[str, dict[str, Any]] = {}
+    for k in range(2):
+        tool, bowl = rng.uniform(-0.15, 0.15, 2), rng.uniform(-0.15, 0.15, 2)
+        out[f"a drawn start and bowl ({k + 1})"] = dict(tool=tuple(tool), bowl=tuple(bowl))
+    kick = {int(rng.integers(8, 16)): tuple(rng.uniform(-0.18, 0.18, 2))}
+    out["a drawn kick"] = dict(tool=(0.12, 0.06), bowl=(-0.05, 0.02), jumps=kick)
+    return out
+
+
+def run_scenario(hand_over_fn, name: str, scenarios: dict | None = None):
     """Run ``hand_over_fn`` on a fresh fake cell of scenario ``name``: (outcome, modes, calls)."""
-    s = dict(SCENARIOS[name])
+    s = dict((scenarios or SCENARIOS)[name])
     bias, max_frames = s.pop("bias", (0.0, 0.0)), s.pop("max_frames", 200)
     cell = FakeCell(**s)
     outcome, modes = hand_over_fn(
@@ -331,10 +384,11 @@ def _same_run(received, expected) -> bool:
 )
 def check_hand_over(hand_over_fn, quiet=False):
     """LR's loop on a fake cell: the outcome, the controller of every frame and every call."""
-    cases = [Case((name,), run_scenario(hand_over, name), name) for name in SCENARIOS]
+    every = {**SCENARIOS, **drawn_scenarios()}
+    cases = [Case((name,), run_scenario(hand_over, name, every), name) for name in every]
     return check_function(
         "hand_over",
-        lambda name: run_scenario(hand_over_fn, name),
+        lambda name: run_scenario(hand_over_fn, name, every),
         cases,
         _same_run,
         show_inputs=False,
