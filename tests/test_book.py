@@ -219,6 +219,17 @@ def test_chapter_code_links_to_the_api(book: Path) -> None:
     assert links > 0
 
 
+def test_chapters_link_each_other(book: Path) -> None:
+    """ "Chapter 05" in a chapter's or the front matter's text links to Chapter 05's page."""
+    pages = [book / "FRONT_MATTER.html", *sorted((book / "solutions").glob("*.html"))]
+    mention = re.compile(r'<a class="reference internal" href="(?:\.\./)?(?:solutions/)?(\d\d)_\w+'
+                         r'\.html">(?:Chapters? |Ch\. )?(\d\d)</a>')  # fmt: skip
+    for page in pages:
+        links = mention.findall(page.read_text())
+        assert links, page.name
+        assert all(target == label for target, label in links), page.name
+
+
 # ---------------------------------------------------------------- in Chromium
 
 

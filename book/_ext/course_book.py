@@ -9,7 +9,8 @@
   to download the student version from ``notebooks/``. A chapter's outputs may come from
   jupyter-cache, i.e. from an earlier build: its provenance is recorded when it executes and read
   back when the cache serves it.
-- A chapter's code span that names a documented ``course_lib`` object links to its API entry.
+- A chapter's code span that names a documented ``course_lib`` object links to its API entry,
+  and "Chapter 05" or "Chapters 02–03" in any page's text links to those chapters.
 """
 
 from __future__ import annotations
@@ -94,8 +95,22 @@ def reproduce_page() -> str:
     )
 
 
+def prune_stubs(api: Path, package: Path) -> None:
+    """Remove autosummary's pages of modules that no longer exist (moved or renamed), which it
+    would otherwise keep and fail to import; it writes the pages of new ones itself."""
+    root = package.parent
+    modules = {
+        ".".join(p.relative_to(root).with_suffix("").parts).removesuffix(".__init__")
+        for p in package.rglob("*.py")
+    }
+    for stub in api.glob("*.rst"):
+        if stub.stem not in modules:
+            stub.unlink()
+
+
 def generate_pages(app: Sphinx, config: Any) -> None:
     """Write the generated sources before Sphinx looks for documents."""
+    prune_stubs(Path(app.srcdir) / "book" / "api" / "generated", Path(app.srcdir) / "course_lib")
     _write_if_changed(Path(app.srcdir) / "book" / "_generated" / "reproduce.md", reproduce_page())
 
 
@@ -206,10 +221,52 @@ def api_links(app: Sphinx, doctree: nodes.document, docname: str) -> None:
         ref += literal
 
 
+# "Chapter 05", "Chapters 02–03", "Ch. 06": the numbers become links to the chapters
+CHAPTER_REF = re.compile(r"\b(?:Chapters?|Ch\.)\s+\d\d(?:\s*(?:–|-|,|and|or|to)\s*\d\d)*")
+NO_LINKS = (nodes.reference, nodes.literal, nodes.title, nodes.FixedTextElement, nodes.raw)
+
+
+def _linkable(node: nodes.Node) -> bool:
+    parent = node.parent
+    while parent is not None:
+        if isinstance(parent, NO_LINKS):
+            return False
+        parent = parent.parent
+    return True
+
+
+def chapter_links(app: Sphinx, doctree: nodes.document, docname: str) -> None:
+    """Link each mention of another chapter by number to that chapter's page."""
+    chapters = {Path(d).name[:2]: d for d in app.env.found_docs if d.startswith(CHAPTERS)}
+    for text in list(doctree.findall(nodes.Text)):
+        source = str(text)
+        if not CHAPTER_REF.search(source) or not _linkable(text):
+            continue
+        pieces: list[nodes.Node] = []
+        done = 0
+        for m in CHAPTER_REF.finditer(source):
+            for i, number in enumerate(re.finditer(r"\d\d", m[0])):
+                begin = m.start() + (0 if i == 0 else number.start())  # "Chapters 02", "03"
+                end = m.start() + number.end()
+                target = chapters.get(number[0])
+                if target is None or target == docname:
+                    continue
+                label = source[begin:end]
+                uri = app.builder.get_relative_uri(docname, target)
+                pieces.append(nodes.Text(source[done:begin]))
+                pieces.append(nodes.reference(label, label, internal=True, refuri=uri))
+                done = end
+        if done:
+            pieces.append(nodes.Text(source[done:]))
+            text.parent.replace(text, pieces)
+
+
 def on_doctree_resolved(app: Sphinx, doctree: nodes.document, docname: str) -> None:
     if docname.startswith(CHAPTERS):
         chapter_header(app, doctree, docname)
         api_links(app, doctree, docname)
+    if not docname.startswith("book/api/"):
+        chapter_links(app, doctree, docname)
 
 
 # ---------------------------------------------------------------- files beside the pages
