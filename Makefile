@@ -14,6 +14,7 @@ $(STAMP): environment.txt pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet -r environment.txt
 	$(PY) -m pip install --quiet --no-deps -e .
+	$(PY) -m course_lib build-kernel || echo "(the course runs without it, slower)"
 	touch $(STAMP)
 
 ## make test: style, unit tests and every notebook (solutions and student versions) under nbmake

@@ -185,6 +185,24 @@ def _build_kernel(args: argparse.Namespace) -> int:
     return status
 
 
+def _build_kernel(args: argparse.Namespace) -> int:
+    from course_lib.core import fused_rprop
+
+    targets = list(fused_rprop.TARGETS) if args.target == "all" else [args.target]
+    status = 0
+    for target in targets:
+        try:
+            path = fused_rprop.build(target)
+        except fused_rprop.BuildError as exc:
+            print(f"build-kernel: {exc}; NFQ fits will use torch operations", file=sys.stderr)
+            status = 1
+            continue
+        info = fused_rprop.info(fused_rprop.load(path))
+        print(f"fused NFQ kernel ({target}): {path}")
+        print("  {compiler}; {flags}; {target}".format(**info))
+    return status
+
+
 def _seed(text: str) -> int:
     """argparse type of ``--seed``: an integer ≥ 0 (numpy's SeedSequence refuses negatives)."""
     try:
@@ -280,6 +298,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--check", action="store_true", help="exit 1 if the README is stale")
     p.add_argument("--readme", help="the README to write (default: the checkout's)")
     p.set_defaults(func=_readme)
+
+    p = sub.add_parser(
+        "build-kernel",
+        help="compile the fused NFQ fit's C kernel into the cache (make's install step runs it)",
+    )
+    p.add_argument(
+        "--target",
+        choices=["native", "x86-64-v3", "all"],
+        default="native",
+        help="native: this processor's build, the one fits use (default); x86-64-v3: the AVX2"
+        " build that bench also times",
+    )
+    p.set_defaults(func=_build_kernel)
 
     p = sub.add_parser(
         "build-kernel",

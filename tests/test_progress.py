@@ -7,7 +7,7 @@ import platform
 
 import numpy as np
 
-from course_lib.core import artifacts, progress
+from course_lib.core import artifacts, fused_rprop, progress
 
 
 def test_bars_and_messages_follow_a_redirected_stderr():
@@ -36,6 +36,7 @@ def test_provenance_names_seed_command_and_versions():
             "python": platform.python_version(),
             "numpy": np.__version__,
             "opencv": cv2.__version__,
+            "nfq_fit": fused_rprop.describe(),
         },
     }
-    assert list(artifacts.versions("torch", "numpy")) == ["python", "torch", "numpy"]
+    assert list(artifacts.versions("torch", "numpy")) == ["python", "torch", "numpy", "nfq_fit"]

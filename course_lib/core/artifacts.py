@@ -11,7 +11,9 @@ NaN weights are refused here rather than found later as a policy that picks acti
 everywhere.
 
 :func:`provenance` is what every artifact says about how it was made: ``{"seed", "command",
-"versions"}``, with :func:`versions` of Python and the packages that made it.
+"versions"}``, with :func:`versions` of Python, the packages that made it and the NFQ fit's
+backend (:func:`course_lib.core.fused_rprop.describe`: the fused kernel's compiler, flags and
+target, or torch and why).
 """
 
 from __future__ import annotations
@@ -34,10 +36,14 @@ _PACKAGE_NAMES = {"cv2": "opencv"}
 
 
 def versions(*packages: str) -> dict[str, str]:
-    """Python's version and each package's (import names, in the order given)."""
+    """Python's version, each package's (import names, in the order given), and ``nfq_fit``:
+    the backend that NFQ fits in this process use (:func:`fused_rprop.describe`)."""
+    from course_lib.core import fused_rprop
+
     out = {"python": platform.python_version()}
     for name in packages:
         out[_PACKAGE_NAMES.get(name, name)] = importlib.import_module(name).__version__
+    out["nfq_fit"] = fused_rprop.describe()
     return out
 
 

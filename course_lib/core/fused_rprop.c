@@ -2,7 +2,15 @@
 
    The patterns are processed in blocks of P: forward pass, error and back-propagation of a
    block run one after another, so every intermediate stays in the first-level cache; products
-   are register-blocked 4 units x P patterns, the gradient is summed lane-wise over the epoch.
+   are register-blocked, the gradient is summed lane-wise over the epoch in sums of S = 16 lanes.
+   Vector width and blocking follow the build's target (the compiler's -march): with AVX-512
+   (32 registers) 64-byte vectors, products in blocks of 4 rows x 4 vectors and gradient sums
+   in blocks of 4 x 4 pairs of units; with AVX2 (16 registers) 32-byte vectors, 4 x 2 and
+   3 x 4 (the AVX-512 blocks would need 32 registers: GCC split every vector operation in two
+   and spilled, 0.07 of sgemm); 16-byte vectors otherwise. Every product and sum adds the
+   same terms in the same order at any width (a 16-lane sum is 1, 2 or 4 vectors, each of which
+   takes the patterns it always took), so the AVX-512 and the AVX2 build of one compiler give the
+   same bits; only the time differs.
    Unit counts are padded to multiples of 4 with zero weights; the products skip the padded
    rows and columns (the output layer's one unit, the inputs past a multiple of 4), which
    changes no bit of the fit, only the time (a 14k-pattern fit: 0.27 -> 0.25 s).
@@ -12,40 +20,79 @@
    targets: 1.07 -> 0.39 s). Flushing subnormals to zero instead would change the fit: a tiny
    gradient's sign counts (measured: the 1-D reach test's seeds 0 and 3 fell from 1.0 to 0.6).
    The sigmoid is written out in vectors (sigmoid_rows), inline, instead of a call to libm's
-   vector expf and a division per 16 units. Saturated units whose activation is a subnormal
+   vector expf and a division per vector. Saturated units whose activation is a subnormal
    float (z < -87) still cost an assist in each vector product they enter; clamping them to
    the smallest normal float would avoid that but changes the inputs of the gradient sums, as
    flush-to-zero does.
    The optimiser is torch.optim.Rprop's step (iRprop-). Built and loaded by fused_rprop.py;
-   tests/test_nfq.py checks it against autograd and torch.optim.Rprop, and that every thread
-   count gives the same bits. */
+   tests/test_nfq.py checks it against autograd and torch.optim.Rprop, that every thread
+   count gives the same bits, and that the AVX2 and AVX-512 builds do. */
 #include <math.h>
 #include <pthread.h>
 #include <sched.h>
 #include <stdatomic.h>
-#ifdef __AVX512F__
+#if defined(__AVX512F__) || defined(__AVX2__)
 #include <immintrin.h>
 #endif
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
+#if defined(__AVX512F__)
+#define VB 64                /* bytes per vector */
+#define FC 4                 /* a product block: 4 rows x FC vectors */
+#define GR 4                 /* a gradient block: GR x GC pairs of units */
+#define GC 4
+#define TARGET "avx512f: 64-byte vectors, blocks 4x4 (products), 4x4 (gradient)"
+#elif defined(__AVX2__)
+#define VB 32
+#define FC 2
+#define GR 3
+#define GC 4
+#define TARGET "avx2: 32-byte vectors, blocks 4x2 (products), 3x4 (gradient)"
+#else
+#define VB 16
+#define FC 2
+#define GR 3
+#define GC 4
+#define TARGET "generic: 16-byte vectors, blocks 4x2 (products), 3x4 (gradient)"
+#endif
 #define P 64                 /* patterns per block */
-#define V 16                 /* floats per vector */
+#define V (VB / 4)           /* floats per vector */
 #define NV (P / V)           /* vectors per block row */
+#define S 16                 /* lanes of a gradient sum, at every width */
+#define H (S / V)            /* vectors per gradient sum */
 #define MAXL 8               /* layers at most */
-typedef float vf __attribute__((vector_size(64)));
+typedef float vf __attribute__((vector_size(VB)));
+typedef int vi __attribute__((vector_size(VB)));
+typedef struct { vf h[H]; } Sum;   /* 16 lanes: lane i of vector h is lane h * V + i */
+
+#if defined(__clang__)
+#define COMPILER "clang " __clang_version__
+#elif defined(__GNUC__)
+#define COMPILER "gcc " __VERSION__
+#else
+#define COMPILER "an unknown compiler"
+#endif
+#ifndef NFQ_FLAGS
+#define NFQ_FLAGS "(not recorded)"   /* fused_rprop.py passes the flags it compiles with */
+#endif
+
+/* how this library was built (fused_rprop.py records it in every artifact's provenance) */
+const char *nfq_target(void) { return TARGET; }
+const char *nfq_compiler(void) { return COMPILER; }
+const char *nfq_flags(void) { return NFQ_FLAGS; }
 
 static inline int pad4(int n) { return (n + 3) & ~3; }
-
-typedef int vi __attribute__((vector_size(64)));
 
 static inline vf pick(vi mask, vf a, vf b) { return (vf)(((vi)a & mask) | ((vi)b & ~mask)); }
 
 /* lo <= t <= hi, NaN kept (pick's rule); vminps/vmaxps return their second operand for a NaN */
 static inline vf clamp(vf t, vf lo, vf hi) {
-#ifdef __AVX512F__
+#if defined(__AVX512F__)
     return (vf)_mm512_max_ps((__m512)lo, _mm512_min_ps((__m512)hi, (__m512)t));
+#elif defined(__AVX2__)
+    return (vf)_mm256_max_ps((__m256)lo, _mm256_min_ps((__m256)hi, (__m256)t));
 #else
     t = pick(t > hi, hi, t);
     return pick(t < lo, lo, t);
@@ -77,36 +124,53 @@ static void sigmoid_rows(float *restrict z, int count) {
     }
 }
 
+#define INLINE static inline __attribute__((always_inline))
+
+/* R rows (R <= 4) of out = W . in + b, vectors c0 .. c0 + C - 1 of each row */
+INLINE void forward_block(int R, int C, int in_real, int inp, const float *restrict W,
+                          const float *restrict b, const float *restrict in, float *restrict o,
+                          int c0) {
+    vf acc[4][NV];
+    for (int r = 0; r < R; r++)
+        for (int c = 0; c < C; c++) acc[r][c] = (vf){} + b[r];
+    for (int k = 0; k < in_real; k++) {
+        const vf *a = (const vf *)(in + k * P) + c0;
+        for (int c = 0; c < C; c++) {
+            vf x = a[c];
+            for (int r = 0; r < R; r++) acc[r][c] += W[r * inp + k] * x;
+        }
+    }
+    for (int r = 0; r < R; r++)
+        for (int c = 0; c < C; c++) ((vf *)(o + r * P))[c0 + c] = acc[r][c];
+}
+
 /* out rows (out x P) = W (outp x inp) . in rows (in_real x P) + b: 4 output rows at a time,
    then the rows left over one by one (the output layer's single unit) */
 static void forward(int in_real, int inp, int out, const float *restrict W,
                     const float *restrict b, const float *restrict in, float *restrict o) {
     int j = 0;
-    for (; j + 4 <= out; j += 4) {
-        vf acc[4][NV];
-        for (int r = 0; r < 4; r++)
-            for (int v = 0; v < NV; v++) acc[r][v] = (vf){} + b[j + r];
-        for (int k = 0; k < in_real; k++) {
-            const vf *a = (const vf *)(in + k * P);
-            const float w0 = W[(j + 0) * inp + k], w1 = W[(j + 1) * inp + k];
-            const float w2 = W[(j + 2) * inp + k], w3 = W[(j + 3) * inp + k];
-            for (int v = 0; v < NV; v++) {
-                vf x = a[v];
-                acc[0][v] += w0 * x; acc[1][v] += w1 * x;
-                acc[2][v] += w2 * x; acc[3][v] += w3 * x;
-            }
+    for (; j + 4 <= out; j += 4)
+        for (int c0 = 0; c0 < NV; c0 += FC)
+            forward_block(4, FC, in_real, inp, W + j * inp, b + j, in, o + j * P, c0);
+    for (; j < out; j++) forward_block(1, NV, in_real, inp, W + j * inp, b + j, in, o + j * P, 0);
+}
+
+/* vectors c0 .. c0 + FC - 1 of rows k .. k + 3 of below = W^T . D (out x P), times a(1 - a) */
+INLINE void delta_block(int inp, int out, const float *restrict W, const float *restrict D,
+                        const float *restrict a, float *restrict below, int k, int c0) {
+    vf acc[4][FC] = {};
+    for (int j = 0; j < out; j++) {
+        const vf *d = (const vf *)(D + j * P) + c0;
+        const float *w = W + j * inp + k;
+        for (int c = 0; c < FC; c++) {
+            vf x = d[c];
+            for (int r = 0; r < 4; r++) acc[r][c] += w[r] * x;
         }
-        for (int r = 0; r < 4; r++) memcpy(o + (j + r) * P, acc[r], sizeof acc[r]);
     }
-    for (; j < out; j++) {
-        vf acc[NV];
-        for (int v = 0; v < NV; v++) acc[v] = (vf){} + b[j];
-        for (int k = 0; k < in_real; k++) {
-            const vf *a = (const vf *)(in + k * P);
-            const float w = W[j * inp + k];
-            for (int v = 0; v < NV; v++) acc[v] += w * a[v];
-        }
-        memcpy(o + j * P, acc, sizeof acc);
+    for (int r = 0; r < 4; r++) {
+        const vf *ar = (const vf *)(a + (k + r) * P) + c0;
+        vf *o = (vf *)(below + (k + r) * P) + c0;
+        for (int c = 0; c < FC; c++) o[c] = acc[r][c] * ar[c] * (1.0f - ar[c]);
     }
 }
 
@@ -114,65 +178,62 @@ static void forward(int in_real, int inp, int out, const float *restrict W,
    of the input rows */
 static void backward_delta(int inp, int out, const float *restrict W, const float *restrict D,
                            const float *restrict a, float *restrict below) {
-    for (int k = 0; k < inp; k += 4) {
-        vf acc[4][NV] = {};
-        for (int j = 0; j < out; j++) {
-            const vf *d = (const vf *)(D + j * P);
-            const float *w = W + j * inp + k;
-            for (int v = 0; v < NV; v++) {
-                vf x = d[v];
-                acc[0][v] += w[0] * x; acc[1][v] += w[1] * x;
-                acc[2][v] += w[2] * x; acc[3][v] += w[3] * x;
+    for (int k = 0; k < inp; k += 4)
+        for (int c0 = 0; c0 < NV; c0 += FC) delta_block(inp, out, W, D, a, below, k, c0);
+}
+
+/* the 16-lane sums G[j + r][k + c] += D_{j+r} * a_{k+c} of an R x C block (R, C <= 4),
+   one vector of each sum at a time: vector h of a sum takes vectors h, h + H, ... of a row */
+INLINE void grad_block(int R, int C, int inp, const float *restrict D, const float *restrict a,
+                       Sum *restrict G, int j, int k) {
+    for (int h = 0; h < H; h++) {
+        vf g[4][4];
+        for (int r = 0; r < R; r++)
+            for (int c = 0; c < C; c++) g[r][c] = G[(j + r) * inp + k + c].h[h];
+        for (int v = h; v < NV; v += H) {
+            vf d[4];
+            for (int r = 0; r < R; r++) d[r] = ((const vf *)(D + (j + r) * P))[v];
+            for (int c = 0; c < C; c++) {
+                vf x = ((const vf *)(a + (k + c) * P))[v];
+                for (int r = 0; r < R; r++) g[r][c] += d[r] * x;
             }
         }
-        for (int r = 0; r < 4; r++) {
-            const vf *ar = (const vf *)(a + (k + r) * P);
-            vf *o = (vf *)(below + (k + r) * P);
-            for (int v = 0; v < NV; v++) o[v] = acc[r][v] * ar[v] * (1.0f - ar[v]);
-        }
+        for (int r = 0; r < R; r++)
+            for (int c = 0; c < C; c++) G[(j + r) * inp + k + c].h[h] = g[r][c];
     }
 }
 
-/* lane-wise gradient sums over the real units: G[j][k] += D_j * a_k, Gb[j] += D_j; 4 x 4 pairs
-   at a time, the pairs at the edges (the output unit; the inputs past a multiple of 4) one by one */
+/* lane-wise gradient sums over the real units: G[j][k] += D_j * a_k, Gb[j] += D_j; GR x GC
+   pairs at a time, the pairs at the edges (the output unit; the inputs past a multiple of GC)
+   in thinner blocks */
 static void backward_grad(int in, int inp, int out, const float *restrict D,
-                          const float *restrict a, vf *restrict G, vf *restrict Gb) {
+                          const float *restrict a, Sum *restrict G, Sum *restrict Gb) {
     for (int j = 0; j < out; j++) {
         const vf *d = (const vf *)(D + j * P);
-        vf s = Gb[j];
-        for (int v = 0; v < NV; v++) s += d[v];
-        Gb[j] = s;
-    }
-    const int out4 = out & ~3, in4 = in & ~3;
-    for (int j = 0; j < out4; j += 4) {
-        for (int k = 0; k < in4; k += 4) {
-            vf g[4][4];
-            for (int r = 0; r < 4; r++)
-                for (int c = 0; c < 4; c++) g[r][c] = G[(j + r) * inp + k + c];
-            for (int v = 0; v < NV; v++) {
-                vf d0 = ((const vf *)(D + (j + 0) * P))[v], d1 = ((const vf *)(D + (j + 1) * P))[v];
-                vf d2 = ((const vf *)(D + (j + 2) * P))[v], d3 = ((const vf *)(D + (j + 3) * P))[v];
-                for (int c = 0; c < 4; c++) {
-                    vf x = ((const vf *)(a + (k + c) * P))[v];
-                    g[0][c] += d0 * x; g[1][c] += d1 * x; g[2][c] += d2 * x; g[3][c] += d3 * x;
-                }
-            }
-            for (int r = 0; r < 4; r++)
-                for (int c = 0; c < 4; c++) G[(j + r) * inp + k + c] = g[r][c];
+        for (int h = 0; h < H; h++) {
+            vf s = Gb[j].h[h];
+            for (int v = h; v < NV; v += H) s += d[v];
+            Gb[j].h[h] = s;
         }
     }
-    for (int j = 0; j < out; j++)
-        for (int k = j < out4 ? in4 : 0; k < in; k++) {
-            const vf *d = (const vf *)(D + j * P), *x = (const vf *)(a + k * P);
-            vf g = G[j * inp + k];
-            for (int v = 0; v < NV; v++) g += d[v] * x[v];
-            G[j * inp + k] = g;
-        }
+    int j = 0;
+    for (; j + GR <= out; j += GR) {
+        int k = 0;
+        for (; k + GC <= in; k += GC) grad_block(GR, GC, inp, D, a, G, j, k);
+        for (; k < in; k++) grad_block(GR, 1, inp, D, a, G, j, k);
+    }
+    for (; j < out; j++) {
+        int k = 0;
+        for (; k + 4 <= in; k += 4) grad_block(1, 4, inp, D, a, G, j, k);
+        for (; k < in; k++) grad_block(1, 1, inp, D, a, G, j, k);
+    }
 }
 
-static float hsum(vf x) {
+/* a 16-lane sum's lanes added in order */
+static float hsum(const Sum *x) {
+    const float *lane = (const float *)x;
     float s = 0.0f;
-    for (int i = 0; i < V; i++) s += x[i];
+    for (int i = 0; i < S; i++) s += lane[i];
     return s;
 }
 
@@ -267,7 +328,7 @@ typedef struct {
     const float *xt, *y;
     float *params, *history, *wp, *grad, *prev, *step, *act, *del, *err;
     float scale, etaminus, etaplus, smin, smax;
-    vf *G;
+    Sum *G;
     double sse;
     atomic_int *nextA, *nextB;   /* per chunk: the next block of stage A, the next unit of B */
     atomic_int go;               /* 0 wait, 1 run, -1 exit (the helpers could not all start) */
@@ -321,7 +382,7 @@ static void stage_b(Fit *f, int u, long b0, long b1) {
         }
         return;
     }
-    vf *G = f->G + f->woff[u], *Gb = G + f->dp[u + 1] * f->dp[u];
+    Sum *G = f->G + f->woff[u], *Gb = G + f->dp[u + 1] * f->dp[u];
     for (long b = b0; b < b1; b++)
         backward_grad(f->dims[u], f->dp[u], f->dims[u + 1], block_del(f, b) + f->roff[u + 1] * P,
                       block_act(f, b) + f->roff[u] * P, G, Gb);
@@ -341,7 +402,7 @@ static void epoch_begin(Fit *f) {
         memcpy(b, f->params + at + out * in, sizeof(float) * out);
         at += out * in + out;
     }
-    memset(f->G, 0, sizeof(vf) * f->wpad);
+    memset(f->G, 0, sizeof(Sum) * f->wpad);
     f->sse = 0.0;
     for (int c = 0; c < f->nchunks; c++) {
         atomic_store_explicit(&f->nextA[c], 0, memory_order_relaxed);
@@ -353,10 +414,10 @@ static void epoch_begin(Fit *f) {
 static void epoch_end(Fit *f, int e) {
     for (int l = 0, at = 0; l < f->layers; l++) {
         const int in = f->dims[l], out = f->dims[l + 1], inp = f->dp[l];
-        const vf *Gl = f->G + f->woff[l], *Gb = Gl + f->dp[l + 1] * inp;
+        const Sum *Gl = f->G + f->woff[l], *Gb = Gl + f->dp[l + 1] * inp;
         for (int j = 0; j < out; j++)
-            for (int k = 0; k < in; k++) f->grad[at + j * in + k] = hsum(Gl[j * inp + k]);
-        for (int j = 0; j < out; j++) f->grad[at + out * in + j] = hsum(Gb[j]);
+            for (int k = 0; k < in; k++) f->grad[at + j * in + k] = hsum(&Gl[j * inp + k]);
+        for (int j = 0; j < out; j++) f->grad[at + out * in + j] = hsum(&Gb[j]);
         at += out * in + out;
     }
     f->history[e] = (float)(f->sse / f->n);
@@ -451,7 +512,7 @@ int nfq_fit(int layers, const int *dims, float *params, const float *xt, const f
     f->act = aligned_alloc(64, sizeof(float) * buf * f->rows * P);   /* a_l per block */
     f->del = aligned_alloc(64, sizeof(float) * buf * f->rows * P);   /* delta_l per block */
     f->err = aligned_alloc(64, sizeof(float) * buf * P);
-    f->G = aligned_alloc(64, sizeof(vf) * f->wpad);                  /* lane-wise sums */
+    f->G = aligned_alloc(64, sizeof(Sum) * f->wpad);                  /* lane-wise sums */
     f->nextA = calloc(f->nchunks, sizeof(atomic_int));
     f->nextB = calloc(f->nchunks, sizeof(atomic_int));
     int status = 0;
