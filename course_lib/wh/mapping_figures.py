@@ -138,15 +138,23 @@ def plot_goal_rho_limits(
 
 
 def plot_paths_2d(
-    axes, two: Learned2D, goal_positions: np.ndarray, start: np.ndarray, rho: float = 0.5
+    axes,
+    two: Learned2D,
+    goal_positions: np.ndarray,
+    start: np.ndarray,
+    rho: float = 0.5,
+    input_shift: Callable = servo.input_shift,
+    output_shift: Callable = servo.output_shift,
 ) -> list[tuple[int, str, servo.Trajectory]]:
-    """Both shifts from one start to several goals: camera paths (cm) and sensor paths (px)."""
+    """Both shifts from one start to several goals: camera paths (cm) and sensor paths (px).
+    ``input_shift`` and ``output_shift`` build the shifted mappings (the student's, in
+    Chapter 03)."""
     world, out = two.world, []
     for i, p in enumerate(goal_positions):
         sg = world.sense(p)
         for key, f2, style in (
-            ("eq. 5", servo.input_shift(two.f, sg, two.s_ref_learned), "-"),
-            ("eq. 6", servo.output_shift(two.f, sg), "--"),
+            ("eq. 5", input_shift(two.f, sg, two.s_ref_learned), "-"),
+            ("eq. 6", output_shift(two.f, sg), "--"),
         ):
             run = servo.recursive_motion(
                 f2, world.sensor(), start, step=servo.StepRule(rho=rho), tol=1e-6,

@@ -30,11 +30,14 @@ def shift_step_counts(
     max_steps: int = 3000,
     sensed_range: tuple | None = None,
     progress: bool = False,
+    input_shift: Callable = servo.input_shift,
+    output_shift: Callable = servo.output_shift,
 ) -> dict[str, Any]:
     """Steps each shift needs for every (goal, start) pair; NaN where a run did not converge.
 
     ``goals`` are sensor vectors (G, n); ``starts`` positions (K, ·). Also returns the largest
-    sensor error at the stop of converged runs.
+    sensor error at the stop of converged runs. ``input_shift(f, S_g, S'_ref)`` and
+    ``output_shift(f, S_g)`` build the shifted mappings (Chapter 03 passes the student's).
     """
     goals = np.atleast_2d(np.asarray(goals, float))
     starts = np.asarray(starts, float)
@@ -43,8 +46,8 @@ def shift_step_counts(
     err = {"eq5": 0.0, "eq6": 0.0}
     for i, s_goal in enumerate(bar(goals, "goals", enabled=progress)):
         shifted = {
-            "eq5": servo.input_shift(mapping, s_goal, s_ref_learned),
-            "eq6": servo.output_shift(mapping, s_goal),
+            "eq5": input_shift(mapping, s_goal, s_ref_learned),
+            "eq6": output_shift(mapping, s_goal),
         }
         for j, start in enumerate(starts):
             for key, f2 in shifted.items():
@@ -83,11 +86,13 @@ def shift_rho_limits(
     sense: Callable,
     s_ref_learned: np.ndarray,
     goal_positions: np.ndarray,
+    input_shift: Callable = servo.input_shift,
+    output_shift: Callable = servo.output_shift,
 ) -> dict[str, np.ndarray]:
     """Largest stable ρ of each shift at each goal, from the eigenvalues of J_f''·J_g there.
 
     In 1-D this is 2/k with the loop gain k = f''′(S_g)·g′: for eq. 5, f''′(S_g) = f'′(S'_ref);
-    for eq. 6, f''′(S_g) = f'′(S_g).
+    for eq. 6, f''′(S_g) = f'′(S_g). The shifts as in :func:`shift_step_counts`.
     """
     goal_positions = np.asarray(goal_positions, float)
     goal_positions = goal_positions.reshape(len(goal_positions), -1)
@@ -95,8 +100,8 @@ def shift_rho_limits(
     for p in goal_positions:
         s_goal = np.atleast_1d(np.asarray(sense(p), float))
         for key, f2 in (
-            ("eq5", servo.input_shift(mapping, s_goal, s_ref_learned)),
-            ("eq6", servo.output_shift(mapping, s_goal)),
+            ("eq5", input_shift(mapping, s_goal, s_ref_learned)),
+            ("eq6", output_shift(mapping, s_goal)),
         ):
             out[key].append(servo.largest_stable_rho(*servo.sensed_jacobians(f2, sense, p)))
     return {k: np.array(v) for k, v in out.items()}
