@@ -654,7 +654,8 @@ def test_wh_loaders_name_the_broken_file(tmp_path):
         results.load_network(tmp_path)
     with raises(FileNotFoundError, "expected a WH servo profiles"):
         results.load_results(tmp_path)
-    np.savez(profiles, pickled=np.array([{"a": 1}], dtype=object))
+    entries = {k: np.zeros(2) for k in results.PROFILE_KEYS if k != "metadata"}
+    np.savez(profiles, metadata="{}", **entries, pickled=np.array([{"a": 1}], dtype=object))
     with raises(ArtifactError, f"{profiles} is not a valid WH servo profiles"):
         results.load_results(tmp_path)  # an object array would need a pickle: refused
 

@@ -75,7 +75,7 @@ class NFQConfig:
         for name in ("max_steps", "keep_policies"):
             validate.count(getattr(self, name), name, low=1)
         if self.failure_cost is not None:
-            validate.real(self.failure_cost, "failure_cost (a finite cost, or None)")
+            validate.real(self.failure_cost, "failure_cost (a cost ≥ 0, or None)", low=0.0)
         validate.flag(self.fresh_fit, "fresh_fit")
         validate.seed(self.seed)
 

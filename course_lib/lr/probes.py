@@ -63,8 +63,6 @@ class ProbeProtocol:
     start_z_min: float = 0.08  # m, as evaluation.EvaluationProtocol.start_z_min
 
     def __post_init__(self) -> None:
-        if len(self.grid) != 2:
-            raise ValueError(f"grid must be two counts ≥ 2, got {self.grid}")
         validate.counts(self.grid, "grid", 2, low=2)
         validate.real(self.grid_y, "grid_y", low=0.0, high=0.10)
         validate.reals(self.biases, "biases", len(self.biases), low=0.0, high=0.30)

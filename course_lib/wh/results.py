@@ -22,6 +22,9 @@ from course_lib.wh.mappings import NetworkMapping
 NETWORK = paths.DATA / "wh_network.npz"
 PROFILES = paths.DATA / "wh_profiles.npz"
 RESULTS = paths.DATA / "wh_results.json"
+# entries every run writes into the profiles (the chapter's and the report's figures read them)
+PROFILE_KEYS = ("metadata", "history", "starts", "image_error", "range_error", "first_features")
+PROFILE_KEYS += ("table_start", "table_converged", "table_step")
 
 # headline name → (condition, field of its summary): the names the JSON, the chapter and the
 # sweep summary use for the figures they quote
@@ -134,12 +137,14 @@ def load_results(root: Path = paths.DATA) -> tuple[dict, dict]:
     figures = artifacts.read_json(path, "WH results file", ["figures"])["figures"]
     if not isinstance(figures, dict):
         raise artifacts.ArtifactError(f"{path}: its figures are not a JSON object")
-    with artifacts.open_npz(Path(root) / PROFILES.name, "WH servo profiles") as f:
+    with artifacts.open_npz(Path(root) / PROFILES.name, "WH servo profiles", PROFILE_KEYS) as f:
+        artifacts.metadata(f)
         arrays = {k: f[k] for k in f.files if k != "metadata"}  # NaN pads a profile's end
     return figures, arrays
 
 
 def load_network(root: Path = paths.DATA) -> NetworkMapping:
     """The network trained by the last ``reproduce wh``."""
-    with artifacts.open_npz(Path(root) / NETWORK.name, "WH network") as f:
+    with artifacts.open_npz(Path(root) / NETWORK.name, "WH network", ["metadata"]) as f:
+        artifacts.metadata(f)
         return NetworkMapping.from_arrays({k: f[k] for k in f.files if k != "metadata"})
