@@ -11,7 +11,7 @@ from course_lib.core import nfq, nfq_schedule
 from course_lib.core.nets import RpropConfig, mlp, train_rprop
 from course_lib.core.step_training import train_with_step
 from course_lib.course.checks import ch05, ch06
-from course_lib.lr import reduced_src, success
+from course_lib.lr import reduced_src, short_range, success
 from course_lib.lr.toy_reach import Reach1DConfig, Reach1DEnv
 
 
@@ -112,3 +112,19 @@ def test_a_member_is_one_net_of_the_ensemble():
     assert members[1].config.seed == pred.config.seed + 1
     with pytest.raises(ValueError, match="i must be"):
         pred.member(3)
+
+
+def test_a_tiny_reduced_run_trains_evaluates_and_keeps_its_policy():
+    sigma = success.load_predictor(short_range.PREDICTOR_PATH)
+    small = nfq.NFQConfig(rprop=RpropConfig(5), max_steps=8, hint_to_goal=5, fresh_fit=True)
+    p = reduced_src.ReducedSRC(
+        episodes=2, offline_updates=1, keep_policies=2, eval_starts=2, nfq=small
+    )
+    live = reduced_src.train(sigma, ch06.reference_nfq_iteration, p)
+    assert len(live.result.episodes) == 2 and len(live.result.policies) == 2
+    assert live.controller.q.members and 0 <= live.goals_reached <= 2
+    ev = reduced_src.evaluate(live, p)
+    assert len(ev.runs) == 2 and all(r.outcome in short_range.OUTCOMES for r in ev.runs)
+    back = reduced_src.policy_from_arrays(reduced_src.policy_arrays(live.controller.q))
+    s = live.result.transitions.states[:3]
+    np.testing.assert_array_equal(back.all_actions(s), live.controller.q.all_actions(s))
