@@ -627,6 +627,7 @@ def test_lrc_config_fields(field, value):
         (lambda c: c.CombinedConfig(max_time=math.nan), "max_time"),
         (lambda c: c.CombinedConfig(activation=math.nan), "activation"),
         (lambda c: c.CombinedConfig(settle_first="no"), "settle_first"),
+        (lambda c: c.CombinedConfig(height_condition=1), "height_condition"),
         (lambda c: c.Turntable(radius=math.nan), "radius"),
         (lambda c: c.Turntable(radius=0.05, phase=math.inf), "phase"),
         (lambda c: c.ImageNoise(sigma=math.nan), "sigma"),

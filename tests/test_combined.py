@@ -107,18 +107,19 @@ def test_the_src_takes_charge_only_at_its_heights(model):
     8-12 cm gets the tool only after the LRC has brought it down to its height (LR §VII); an
     SRC without heights takes charge at once; with the table camera blind the SRC acts anyway."""
     runs = {}
-    for name, heights, table_blind in [
-        ("gated", (0.08, 0.12), False),
-        ("any height", None, False),
-        ("table blind", (0.08, 0.12), True),
+    for name, heights, table_blind, condition in [
+        ("gated", (0.08, 0.12), False, True),
+        ("any height", None, False, True),
+        ("table blind", (0.08, 0.12), True, True),
+        ("ablation", (0.08, 0.12), False, False),  # CombinedConfig(height_condition=False)
     ]:
         cell = FakeCell()
         cell.reset(tool_xyz=(0.0, 0.0, 0.20), bowl_xy=(0.0, 0.0))
         assert combined.in_activation_area(cell.observe().hand)
         cell.table_blind = table_blind
         src = FakeSRC(heights=heights)
-        runs[name] = combined.run_attempt(cell, model, src, CombinedConfig(max_time=3.0),
-                                          record=True)  # fmt: skip
+        cfg = CombinedConfig(max_time=3.0, height_condition=condition)
+        runs[name] = combined.run_attempt(cell, model, src, cfg, record=True)
     gated = runs["gated"].frames
     assert gated[0].mode == combined.LRC
     first_src = next(f for f in gated if f.mode == combined.SRC)
@@ -126,6 +127,7 @@ def test_the_src_takes_charge_only_at_its_heights(model):
     assert all(f.mode != combined.SRC for f in gated if f.tool[2] > 0.12 + 1e-9)
     assert runs["any height"].frames[0].mode == combined.SRC
     assert runs["table blind"].frames[0].mode == combined.SRC
+    assert runs["ablation"].frames[0].mode == combined.SRC  # LR's image rule alone
 
 
 def test_in_heights():

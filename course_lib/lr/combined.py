@@ -18,7 +18,8 @@ the table in training, and the LRC holds that height for this reason). A start h
 bowl may already show the bowl in the activation area; there the LRC first brings the tool down
 to its height. Handed such a start, the SRC — which never saw such a height — would come to rest
 above the band where σ's verdict counts. Only when the table camera does not see the object
-does the SRC act at any height: it is then the one controller that sees it.
+does the SRC act at any height: it is then the one controller that sees it. The ablation
+``CombinedConfig(height_condition=False)`` drops this condition (LR's image rule alone).
 
 The hand-over itself is LR's (§IV-A): the SRC takes over as soon as the object is in the
 activation area, also in the middle of an LRC move. The ablation ``CombinedConfig.settle_first``
@@ -64,16 +65,20 @@ class CombinedConfig:
     # only where the LRC's move ends (run_attempt; chosen by lr.handover_rule's paired tests)
     settle_first: bool = False
     settle_tolerance: float = 0.01  # m from the LRC target that counts as settled
+    # ours: the SRC acts only at src.heights while the table camera sees the object (False: the
+    # ablation, LR's image rule alone; module docstring)
+    height_condition: bool = True
     stall_time: float = 2.0  # s of an unchanged SRC state before the attempt ends as "stalled"
 
     def __post_init__(self) -> None:
         validate.real(self.activation, "activation", low=0.0, high=1.0, open_low=True)
         for name in ("max_time", "lost_timeout", "settle_tolerance", "stall_time"):
             validate.positive(getattr(self, name), name)
-        if not isinstance(self.settle_first, bool | np.bool_):
-            raise validate.ArgumentTypeError(
-                f"settle_first must be True or False, got {self.settle_first!r}"
-            )
+        for flag in ("settle_first", "height_condition"):
+            if not isinstance(getattr(self, flag), bool | np.bool_):
+                raise validate.ArgumentTypeError(
+                    f"{flag} must be True or False, got {getattr(self, flag)!r}"
+                )
 
 
 def choose_mode(
@@ -195,7 +200,8 @@ def run_attempt(
     settled, last = not config.settle_first, None
     still, anchor = 0, None  # SRC frames without change, and the state they are compared with
     while cell.time - t0 < config.max_time - 1e-9:
-        mode = choose_mode(obs.hand, obs.table, config.activation, obs.tool[2], src.heights)
+        heights = src.heights if config.height_condition else None
+        mode = choose_mode(obs.hand, obs.table, config.activation, obs.tool[2], heights)
         if mode == SRC and last == LRC and not settled:
             mode = LRC if obs.table is not None else HOLD  # let the LRC's move finish first
         sigma = src.sigma(obs) if mode == SRC else None

@@ -206,6 +206,8 @@ def combined_experiments(
     groups["oracle"] = attempt_jobs(starts, bowls, oracle=True)
     ablation = combined.CombinedConfig(settle_first=not combined.CombinedConfig().settle_first)
     groups["ablation"] = attempt_jobs(starts, bowls, config=ablation)  # the other hand-over rule
+    any_height = combined.CombinedConfig(height_condition=False)  # ablation of the height rule
+    groups["any_height"] = attempt_jobs(starts, bowls, config=any_height)
 
     # Paired designs: every radius, error size and noise level sees the same situations.
     rng = seeding.Streams(seed, STREAMS).rng("pursuit")
@@ -252,6 +254,7 @@ def combined_experiments(
         "combined": {**done["combined"], "rule": rule_name(combined.CombinedConfig().settle_first)},
         "oracle": done["oracle"],
         "ablation": {**done["ablation"], "rule": rule_name(ablation.settle_first)},
+        "any_height": {**done["any_height"], "rule": "no height condition"},
     }
     pursuit = {}
     for r in protocol.radii:
