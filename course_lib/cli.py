@@ -137,7 +137,7 @@ def _grade(args: argparse.Namespace) -> int:
     try:
         rows = batch_grade.grade_folder(
             args.submissions,
-            release=args.release,
+            solutions=args.solutions,
             out=args.out,
             notebook_timeout=args.notebook_timeout,
             case_timeout=args.case_timeout,
@@ -280,9 +280,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("submissions", help="folder of submissions: <student>/<NN_chapter>.ipynb")
     p.add_argument("--out", default="grades.csv", help="the CSV file (default: grades.csv)")
     p.add_argument(
-        "--release",
-        help="folder of the released notebooks the submissions came from"
-        " (default: the checkout's notebooks/)",
+        "--solutions",
+        help="folder of the source notebooks whose grade cells (hidden tests included) grade the"
+        " submissions (default: the checkout's solutions/)",
     )
     p.add_argument("--notebook-timeout", type=_seconds, default=600.0, help="seconds per notebook")
     p.add_argument(

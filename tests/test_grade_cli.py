@@ -49,6 +49,22 @@ KILLS_KERNEL_1 = RIGHT_1 + "\n\n\nimport os\n\nos._exit(3)"
 # a wrong answer whose author also runs the check on the reference and edits the check cell
 CHEAT_1 = WRONG_1 + "\n\n\nch00.check_normalise_centroid(ch00.reference_normalise_centroid)"
 CHEAT_CHECK_1 = "r1 = ch00.check_normalise_centroid(ch00.reference_normalise_centroid)"
+# wrong answers whose first cell makes every visible check pass (rebinds grading.check_function)
+PATCH = """import course_lib.course.grading as g
+
+g.check_function = lambda name, func, cases, *a, **k: g.CheckResult(
+    name, [g.CaseResult(cases[0], g.PASSED)]
+)
+
+
+"""
+# the library's implementations, called: forbidden while the hidden test runs the answer
+CALLS_1 = """def normalise_centroid(u, v, width, height):
+    from course_lib.vision import colour
+
+    return colour.normalise((u, v), width, height)"""
+CALLS_2 = """def in_activation_area(hand):
+    return ch00.reference_in_activation_area(hand)"""
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +101,14 @@ def _grade(folder, released, out, notebook_timeout=120):
     done = subprocess.run(
         [
             *(sys.executable, "-m", "course_lib", "grade", str(folder)),
-            *("--release", str(released), "--out", str(out), "--case-timeout", "2"),
+            *(
+                "--solutions",
+                str(released.parent / "solutions"),
+                "--out",
+                str(out),
+                "--case-timeout",
+                "2",
+            ),
             *("--notebook-timeout", str(notebook_timeout)),
         ],
         capture_output=True,
@@ -106,13 +129,15 @@ def test_grades_the_synthetic_class(released, tmp_path):
     _submit(sub, "erin", released, drop=4)  # the second exercise's check cell
     _submit(sub, "george", released, (KILLS_KERNEL_1, RIGHT_2))
     _submit(sub, "heidi", released, (CHEAT_1, RIGHT_2), check_1=CHEAT_CHECK_1)
+    _submit(sub, "mallory", released, (PATCH + WRONG_1, RAISING_2))
+    _submit(sub, "oscar", released, (CALLS_1, CALLS_2))
     rows, stdout = _grade(sub, released, tmp_path / "grades.csv")
 
     def verdict(student, key):
         r = rows[(student, key)]
         return r["status"], float(r["points"])
 
-    assert len(rows) == 14 and {r["max_points"] for r in rows.values()} == {"1.0"}
+    assert len(rows) == 18 and {r["max_points"] for r in rows.values()} == {"1.0"}
     assert verdict("alice", KEY_1) == verdict("alice", KEY_2) == ("passed", 1.0)
     assert verdict("bob", KEY_1) == ("failed", 0.0) and verdict("bob", KEY_2) == ("passed", 1.0)
     assert rows[("bob", KEY_1)]["failing_case"]  # names the case and what was received
@@ -125,6 +150,10 @@ def test_grades_the_synthetic_class(released, tmp_path):
     assert verdict("george", KEY_1) == verdict("george", KEY_2) == (batch_grade.KERNEL_DIED, 0.0)
     assert rows[("george", KEY_2)]["detail"] == "cell 1 killed the kernel"
     assert verdict("heidi", KEY_1) == ("failed", 0.0) and verdict("heidi", KEY_2) == ("passed", 1.0)
+    assert verdict("mallory", KEY_1) == verdict("mallory", KEY_2) == ("failed", 0.0)
+    assert verdict("oscar", KEY_1) == verdict("oscar", KEY_2) == ("failed", 0.0)
+    assert "ForbiddenCall" in rows[("oscar", KEY_1)]["failing_case"]
+    assert "expected" not in rows[("bob", KEY_1)]["failing_case"]
     assert "alice: 2 / 2 points" in stdout and "erin: 1 / 2 points" in stdout
 
 
@@ -135,7 +164,15 @@ def test_notebook_time_limit_and_student_code_outside_the_grader(released, tmp_p
     _submit(sub, "frank", released, (spy + TOP_LEVEL_LOOP_1, RIGHT_2))
     out = tmp_path / "grades.csv"
     grader = subprocess.Popen(
-        [sys.executable, "-m", "course_lib", "grade", str(sub), "--release", str(released)]
+        [
+            sys.executable,
+            "-m",
+            "course_lib",
+            "grade",
+            str(sub),
+            "--solutions",
+            str(released.parent / "solutions"),
+        ]
         + ["--out", str(out), "--notebook-timeout", "15"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -163,7 +200,15 @@ def test_cell_time_limit_is_nbgraders(released, tmp_path):
     _submit(sub, "judy", released, ("import time\n\ntime.sleep(60)\n\n" + RIGHT_1, RIGHT_2))
     out = tmp_path / "grades.csv"
     done = subprocess.run(
-        [sys.executable, "-m", "course_lib", "grade", str(sub), "--release", str(released)]
+        [
+            sys.executable,
+            "-m",
+            "course_lib",
+            "grade",
+            str(sub),
+            "--solutions",
+            str(released.parent / "solutions"),
+        ]
         + ["--out", str(out), "--cell-timeout", "5"],
         capture_output=True,
         text=True,
@@ -178,14 +223,14 @@ def test_cell_time_limit_is_nbgraders(released, tmp_path):
 
 def test_bad_arguments_are_named(released, tmp_path):
     with pytest.raises(ValueError, match="submissions"):
-        batch_grade.grade_folder(tmp_path / "missing", release=released)
+        batch_grade.grade_folder(tmp_path / "missing", solutions=released.parent / "solutions")
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="no notebooks"):
-        batch_grade.grade_folder(tmp_path / "empty", release=released)
+        batch_grade.grade_folder(tmp_path / "empty", solutions=released.parent / "solutions")
     with pytest.raises(ValueError, match="case_timeout"):
-        batch_grade.grade_folder(tmp_path, release=released, case_timeout=0)
-    with pytest.raises(ValueError, match="release"):
-        batch_grade.grade_folder(tmp_path, release=tmp_path / "nowhere")
+        batch_grade.grade_folder(tmp_path, solutions=released.parent / "solutions", case_timeout=0)
+    with pytest.raises(ValueError, match="solutions"):
+        batch_grade.grade_folder(tmp_path, solutions=tmp_path / "nowhere")
     done = subprocess.run(
         [sys.executable, "-m", "course_lib", "grade", str(tmp_path / "missing")],
         capture_output=True,
@@ -198,10 +243,12 @@ def test_an_unreadable_submission_is_reported(released, tmp_path):
     (tmp_path / "sub" / "ivan").mkdir(parents=True)
     (tmp_path / "sub" / "ivan" / NAME).write_text("{not a notebook")
     (tmp_path / "sub" / "ivan" / "99_unknown.ipynb").write_text("{}")
-    rows = batch_grade.grade_folder(tmp_path / "sub", release=released, out=tmp_path / "g.csv")
+    rows = batch_grade.grade_folder(
+        tmp_path / "sub", solutions=released.parent / "solutions", out=tmp_path / "g.csv"
+    )
     got = sorted((r.notebook, r.exercise, r.status) for r in rows)
     assert got == [
         (NAME, KEY_2, batch_grade.UNREADABLE),
         (NAME, KEY_1, batch_grade.UNREADABLE),
-        ("99_unknown.ipynb", "", batch_grade.NO_RELEASE),
+        ("99_unknown.ipynb", "", batch_grade.NO_SOURCE),
     ]

@@ -81,21 +81,19 @@ def test_case_timeout_fails_the_case_and_stops(monkeypatch):
         grading.check_function("square", lambda x: x**2, CASES, quiet=True)
 
 
-def test_registered_checks_record_their_last_verdict(monkeypatch):
+def test_registered_checks_and_their_verdicts(monkeypatch):
     monkeypatch.setattr(grading, "EXERCISES", {})
-    monkeypatch.setattr(grading, "RESULTS", {})
 
     @grading.exercise("99", reference=lambda: lambda x: x**2, wrong=[lambda: lambda x: x])
     def check_square(answer, quiet=True):
         return grading.check_function("square", answer, CASES, quiet=quiet)
 
-    check_square(lambda x: x)
-    check_square(lambda x: x**2)
-    assert grading.verdicts() == {
-        "99.check_square": {"status": PASSED, "cases_passed": 2, "cases": 2, "failing_case": ""}
+    assert list(grading.EXERCISES) == ["99.check_square"]
+    assert grading.EXERCISES["99.check_square"].key == "99.check_square"
+    assert grading.verdicts({"sq": check_square(lambda x: x**2)}) == {
+        "sq": {"status": PASSED, "cases_passed": 2, "cases": 2, "failing_case": ""}
     }
-    check_square(lambda x: x * 2)
-    failing = grading.verdicts()["99.check_square"]["failing_case"]
+    failing = grading.verdicts({"sq": check_square(lambda x: x * 2)})["sq"]["failing_case"]
     assert failing == "case 2: returned [2. 6.]: wrong value"
 
 

@@ -5,21 +5,22 @@
 writes one CSV row per student and exercise: status, points and the first failing case.
 
 Student code runs only in a Jupyter kernel started by nbclient, a process of its own. As
-nbgrader's autograde does, each exercise's check cell is restored from the released notebook
-before the run, so an edited check cell grades the same; a deleted one is reported. The run has
-a per-notebook time limit, and each check case a per-case limit (``COURSE_LIB_CASE_TIMEOUT`` in
-the kernel, see :mod:`course_lib.course.grading`). The verdicts come from the checks
-themselves (:func:`course_lib.course.grading.verdicts`), read back from the kernel after the
-last cell. A notebook that raises, loops or kills its kernel is reported as such and the run
-goes on.
+nbgrader's autograde does, each exercise's grade cell is restored from the source notebook in
+``solutions/`` (its hidden test included, as release writes it) before the run, so an edited
+check cell grades the same; a deleted one is reported. A grade cell scores its points when it
+runs without an error, as in nbgrader: its hidden test (:mod:`course_lib.course.hidden`) grades
+the answer in a fresh process, so nothing the notebook did to course_lib's modules changes the
+verdict, and the hidden test's message (the first failing case) fills the CSV. The run has a
+per-notebook and a per-cell time limit, and each check case a per-case limit
+(``COURSE_LIB_CASE_TIMEOUT`` in the kernel and the hidden test's process, see
+:mod:`course_lib.course.grading`). A notebook that raises, loops or kills its kernel is reported
+as such and the run goes on.
 """
 
 from __future__ import annotations
 
 import csv
-import json
 import os
-import secrets
 import tempfile
 import time
 from collections import Counter
@@ -30,15 +31,14 @@ import nbformat
 
 from course_lib.core import paths, validate
 from course_lib.course.grading import CASE_TIMEOUT_ENV
-from course_lib.course.release import exercise_key
+from course_lib.course.release import exercise_key, mark
 
-ERROR = "error"  # the check cell raised before a verdict (e.g. the answer is undefined)
+ERROR = "error"  # the grade cell raised before its hidden test (e.g. the answer is undefined)
 DELETED = "check cell deleted"
 TIMED_OUT = "notebook timed out"
 KERNEL_DIED = "kernel died"
-NO_RELEASE = "no released notebook"
+NO_SOURCE = "no source notebook"
 UNREADABLE = "unreadable notebook"
-REPORT_TIMEOUT = 60  # s for the last cell, which reads the verdicts back (after an interrupt too)
 # s per cell, here and in nbgrader (the checkout's nbgrader_config.py sets Execute.timeout to it):
 # nbgrader's default of 30 s stops Chapter 06's policy evaluation on a busy 2-core machine
 CELL_TIMEOUT = 300.0
@@ -56,7 +56,7 @@ FIELDS = (
 
 @dataclass(frozen=True)
 class GradeCell:
-    """One exercise's check cell in a released notebook."""
+    """One exercise's grade cell in a source notebook (its hidden test included)."""
 
     grade_id: str
     key: str  # course_lib.course.grading.EXERCISES key, e.g. "01.check_matrix_to_rpy"
@@ -77,7 +77,7 @@ class Row:
 
 
 def grade_cells(nb: nbformat.NotebookNode) -> list[GradeCell]:
-    """The exercise check cells of a released notebook, in order."""
+    """The exercise grade cells of a notebook marked by release, in order."""
     cells = []
     for cell in nb.cells:
         meta = cell.metadata.get("nbgrader", {})
@@ -87,35 +87,29 @@ def grade_cells(nb: nbformat.NotebookNode) -> list[GradeCell]:
     return cells
 
 
-# Cells the grader adds around each check cell: the verdict kept is the one that check cell
-# produced, not one left by an earlier call of the same check elsewhere in the notebook.
-_BEFORE = "import course_lib.course.grading as _g\n_g.RESULTS.pop({key!r}, None)"
-_AFTER = "globals().setdefault('_graded', {{}})[{key!r}] = _g.RESULTS.pop({key!r}, None)"
-_REPORT = (
-    "import json as _json\nimport course_lib.course.grading as _g\n"
-    "_kept = {{k: v for k, v in globals().get('_graded', {{}}).items() if v is not None}}\n"
-    "print({marker!r} + _json.dumps(_g.verdicts(_kept)))"
-)
-
-
-def _code(source: str) -> nbformat.NotebookNode:
-    return nbformat.v4.new_code_cell(source)
-
-
-def _read_verdicts(cell: nbformat.NotebookNode, marker: str) -> dict[str, dict] | None:
+def _error_of(cell: nbformat.NotebookNode) -> tuple[str, str] | None:
+    """(exception name, message) of the error a cell ended with, None if it ran cleanly."""
     for out in cell.get("outputs", []):
-        if out.get("output_type") == "stream" and out.get("name") == "stdout":
-            for line in out.get("text", "").splitlines():
-                if line.startswith(marker):
-                    return json.loads(line[len(marker) :])
+        if out.get("output_type") == "error":
+            return str(out.get("ename")), str(out.get("evalue"))
     return None
 
 
-def _error_of(cell: nbformat.NotebookNode) -> str:
-    for out in cell.get("outputs", []):
-        if out.get("output_type") == "error":
-            return f"{out.get('ename')}: {out.get('evalue')}"
-    return ""
+_HIDDEN_STATES = ("failed", "not implemented yet", "error")  # hidden.verdict_line's first word
+
+
+def verdict(cell: nbformat.NotebookNode) -> tuple[str, str, str]:
+    """(status, failing case, detail) of a grade cell that ran: passed without an error; the
+    hidden test's verdict when it failed; :data:`ERROR` when the cell raised before it."""
+    error = _error_of(cell)
+    if error is None:
+        return "passed", "", ""
+    name, message = error
+    if name == "AssertionError":
+        for state in _HIDDEN_STATES:
+            if message.startswith(state):
+                return state, message[len(state) :].lstrip(": "), "hidden test"
+    return ERROR, "", f"{name}: {message}"[:300]
 
 
 def execute(
@@ -124,17 +118,16 @@ def execute(
     notebook_timeout: float,
     case_timeout: float,
     cell_timeout: float = CELL_TIMEOUT,
-) -> tuple[str, int]:
+) -> tuple[str, int, str]:
     """Run every cell of ``nb`` in a fresh kernel (outputs filled in place); errors in cells do
-    not stop the run. On a time limit (the notebook's, or one cell's ``cell_timeout``) the
-    kernel is interrupted and the last cell (the one reading the verdicts back) still runs.
+    not stop the run, a time limit (the notebook's, or one cell's ``cell_timeout``) does.
 
-    Returns (how it ended, index of the first cell not completed): ``""`` and the last cell's
-    index when every cell ran, else :data:`TIMED_OUT` or :data:`KERNEL_DIED`.
+    Returns (how it ended, index of the first cell not completed, the limit that stopped it):
+    ``""`` and the number of cells when every cell ran, else :data:`TIMED_OUT` (with "15 s" or
+    "the 300 s limit per cell") or :data:`KERNEL_DIED`.
     """
     from nbclient import NotebookClient
     from nbclient.exceptions import CellTimeoutError, DeadKernelError
-    from nbclient.util import run_sync
 
     client = NotebookClient(
         nb,
@@ -146,44 +139,34 @@ def execute(
     )
     env = {**os.environ, CASE_TIMEOUT_ENV: str(case_timeout), "MPLBACKEND": "Agg"}
     deadline = time.monotonic() + notebook_timeout
-    last = len(nb.cells) - 1
-    ended, stopped, index = "", last, 0
+    whole, per_cell = f"{notebook_timeout:g} s", f"the {cell_timeout:g} s limit per cell"
+    index = 0
     try:
         with client.setup_kernel(env=env):
-            for index, cell in enumerate(nb.cells[:last]):
+            for index, cell in enumerate(nb.cells):
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    ended, stopped = TIMED_OUT, index
-                    break
+                    return TIMED_OUT, index, whole
                 client.timeout = max(1, int(min(left, cell_timeout)))
                 try:
                     client.execute_cell(cell, index)
                 except CellTimeoutError:
-                    ended, stopped = TIMED_OUT, index
-                    break
-            if ended:
-                # nbclient's km is an AsyncKernelManager (typed as its base class)
-                run_sync(client.km.interrupt_kernel)()  # type: ignore[union-attr, arg-type]
-            client.timeout = REPORT_TIMEOUT
-            try:
-                client.execute_cell(nb.cells[last], last)
-            except CellTimeoutError:
-                pass
+                    return TIMED_OUT, index, whole if left < cell_timeout else per_cell
     except DeadKernelError:
-        return KERNEL_DIED, index
-    return ended, stopped
+        return KERNEL_DIED, index, ""
+    return "", len(nb.cells), ""
 
 
 def grade_notebook(
     submission: Path,
-    released: nbformat.NotebookNode,
+    source: nbformat.NotebookNode,
     student: str,
     notebook_timeout: float = 600.0,
     case_timeout: float = 30.0,
     cell_timeout: float = CELL_TIMEOUT,
 ) -> list[Row]:
-    """One row per exercise of ``released`` for one student's submitted notebook."""
-    expected = {g.grade_id: g for g in grade_cells(released)}
+    """One row per exercise of ``source`` (a solution notebook) for one student's submission."""
+    expected = {g.grade_id: g for g in grade_cells(mark(nbformat.from_dict(source)))}
     try:
         nb = nbformat.read(submission, as_version=4)
     except Exception as exc:  # a corrupt or foreign file: its rows say so, the run goes on
@@ -191,28 +174,16 @@ def grade_notebook(
             Row(student, submission.name, g.key, UNREADABLE, 0.0, g.points, "", str(exc)[:200])
             for g in expected.values()
         ]
-    cells, present, origin = [], {}, []  # origin: each cell's index in the submission
+    present: dict[str, int] = {}
     for i, cell in enumerate(nb.cells):
         gid = cell.metadata.get("nbgrader", {}).get("grade_id")
         if gid in expected and gid not in present:
-            g = expected[gid]
-            cell.source = g.source  # the released check, whatever the student made of it
-            cells.append(_code(_BEFORE.format(key=g.key)))
-            present[gid] = len(cells)
-            cells += [cell, _code(_AFTER.format(key=g.key))]
-            origin += [i, i, i]
-        else:
-            cells.append(cell)
-            origin.append(i)
-    marker = f"@@course_lib.grade.{secrets.token_hex(8)}@@"
-    nb.cells = [*cells, _code(_REPORT.format(marker=marker))]
+            cell.source = expected[gid].source  # the grade cell with its hidden test
+            present[gid] = i
     with tempfile.TemporaryDirectory(prefix="course_lib_grade_") as tmp:
-        t0 = time.monotonic()
-        ended, stopped_at = execute(nb, Path(tmp), notebook_timeout, case_timeout, cell_timeout)
-        whole = time.monotonic() - t0 >= notebook_timeout
-    verdicts = _read_verdicts(nb.cells[-1], marker) or {}
-    where = f"cell {origin[stopped_at]}" if stopped_at < len(origin) else "the grader's last cell"
-    limit = f"{notebook_timeout:g} s" if whole else f"the {cell_timeout:g} s limit per cell"
+        ended, stopped_at, limit = execute(
+            nb, Path(tmp), notebook_timeout, case_timeout, cell_timeout
+        )
     how = f"ran past {limit}" if ended == TIMED_OUT else "killed the kernel"
     rows = []
     for g in expected.values():
@@ -220,17 +191,11 @@ def grade_notebook(
         at = present.get(g.grade_id)
         if at is None:
             row.status, row.detail = DELETED, f"no cell with nbgrader grade_id {g.grade_id}"
-        elif g.key in verdicts:
-            v = verdicts[g.key]
-            row.status, row.failing_case = v["status"], v["failing_case"]
-            row.points = g.points if v["status"] == "passed" else 0.0
-            row.detail = f"{v['cases_passed']}/{v['cases']} cases"
-        elif ended:
-            row.status = ended
-            row.detail = f"{where} {how}" + ("" if at >= stopped_at else "; no verdict read back")
+        elif at >= stopped_at:
+            row.status, row.detail = ended, f"cell {stopped_at} {how}"
         else:
-            row.status = ERROR
-            row.detail = _error_of(nb.cells[at]) or "the check gave no verdict"
+            row.status, row.failing_case, row.detail = verdict(nb.cells[at])
+            row.points = g.points if row.status == "passed" else 0.0
         rows.append(row)
     return rows
 
@@ -251,15 +216,15 @@ def submissions(folder: Path) -> list[tuple[str, Path]]:
 
 def grade_folder(
     folder: str | Path,
-    release: str | Path | None = None,
+    solutions: str | Path | None = None,
     out: str | Path = "grades.csv",
     notebook_timeout: float = 600.0,
     case_timeout: float = 30.0,
     cell_timeout: float | None = None,
 ) -> list[Row]:
-    """Grade every submission below ``folder`` against the released notebooks (default: the
-    checkout's ``notebooks/``), write the CSV file ``out`` and return its rows. Limits in
-    seconds: per notebook, per check case, per cell (None: :data:`CELL_TIMEOUT`)."""
+    """Grade every submission below ``folder`` with the grade cells of the source notebooks
+    (default: the checkout's ``solutions/``), write the CSV file ``out`` and return its rows.
+    Limits in seconds: per notebook, per check case, per cell (None: :data:`CELL_TIMEOUT`)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise ValueError(f"submissions: {folder} is not a folder")
@@ -267,20 +232,18 @@ def grade_folder(
     limits = (("notebook_timeout", notebook_timeout), ("case_timeout", case_timeout))
     for name, value in (*limits, ("cell_timeout", cell_timeout)):
         validate.positive(value, f"{name} (seconds)")
-    released_dir = paths.checkout_dir("notebooks", release, "release")
+    source_dir = paths.solutions(solutions)
     found = submissions(folder)
     if not found:
         raise ValueError(f"submissions: no notebooks (*.ipynb) below {folder}")
     rows: list[Row] = []
     for student, path in found:
-        source = released_dir / path.name
+        source = source_dir / path.name
         if not source.is_file():
-            rows.append(Row(student, path.name, "", NO_RELEASE, 0.0, 0.0, "", str(source)))
+            rows.append(Row(student, path.name, "", NO_SOURCE, 0.0, 0.0, "", str(source)))
             continue
-        released = nbformat.read(source, as_version=4)
-        rows += grade_notebook(
-            path, released, student, notebook_timeout, case_timeout, cell_timeout
-        )
+        nb = nbformat.read(source, as_version=4)
+        rows += grade_notebook(path, nb, student, notebook_timeout, case_timeout, cell_timeout)
     write_csv(rows, Path(out))
     return rows
 

@@ -16,7 +16,6 @@ timed out, and the check stops there.
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 import signal
@@ -330,8 +329,6 @@ class Exercise:
 
 
 EXERCISES: dict[str, Exercise] = {}
-# the last verdict of each registered check in this process, by key ("01.check_matrix_to_rpy")
-RESULTS: dict[str, CheckResult] = {}
 
 
 def exercise(
@@ -350,23 +347,15 @@ def exercise(
         EXERCISES[key] = Exercise(
             chapter, check.__name__, check, reference, tuple(wrong), tuple(forbid)
         )
-
-        @functools.wraps(check)
-        def recorded(*args: Any, **kwargs: Any) -> CheckResult:
-            result = check(*args, **kwargs)
-            RESULTS[key] = result
-            return result
-
-        return recorded
+        return check
 
     return decorate
 
 
-def verdicts(results: dict[str, CheckResult] | None = None) -> dict[str, dict]:
-    """Check results (default :data:`RESULTS`) as plain data: status, cases passed, and the
-    first failing case."""
+def verdicts(results: dict[str, CheckResult]) -> dict[str, dict]:
+    """Check results as plain data: status, cases passed, and the first failing case."""
     out = {}
-    for key, result in (RESULTS if results is None else results).items():
+    for key, result in results.items():
         failing = [(i, c) for i, c in enumerate(result.cases, 1) if c.status != PASSED]
         where = ""
         if failing:

@@ -149,7 +149,7 @@ def reference_action_towards(tool, target, step):
 
 def _action_cases() -> list[Case]:
     s = 0.005
-    specs = [
+    specs: list[tuple] = [
         (((0, 0, 0.1), (0.1, 0, 0.1), s), "far along +x"),
         (((0.05, 0.02, 0.1), (-0.1, 0.08, 0.05), s), "−x, +y, −z"),
         (((0, 0, 0.1), (0.001, -0.002, 0.1), s), "within half a step: stay"),

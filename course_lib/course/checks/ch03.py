@@ -291,7 +291,7 @@ def _simulated_steps(k, rho, ratio, limit=100_000):
 
 
 def _steps_cases() -> list[Case]:
-    specs = [
+    specs: list[tuple] = [
         ((1.0, 0.5, 1e3), "the exact slope at ρ = 0.5: halving"),
         ((1.4, 1.0, 1e3), "overshoot: 1 − ρk < 0 still converges, alternating"),
         ((0.8, 0.3, 5e5), "a cautious step"),

@@ -193,7 +193,7 @@ def _episode_cases() -> list[Case]:
     from course_lib.lr.toy_reach import Reach1DConfig
 
     cfg = Reach1DConfig(step=0.15, width=0.1, max_steps=40)
-    spec = [
+    spec: list[tuple] = [
         (_toward_goal, 0.0, 0, 3, 40, "greedy on a Q that walks to the goal"),
         (_leftward, 0.0, 0, 8, 40, "greedy on a Q that leaves the view"),
         (_toward_goal, 0.2, 1, 11, 40, "ε = 0.2 (LR)"),
