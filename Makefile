@@ -26,16 +26,23 @@ test: $(STAMP)
 	MPLBACKEND=Agg $(PY) -m pytest -n 2 --nbmake --nbmake-timeout=300 tests notebooks solutions
 	$(MAKE) --no-print-directory test-kernels
 
-## make test-kernels: the unit tests again on MKL's SSE4.2 kernels, which round differently from
-## the default on every current x86-64 processor: a test that hangs on the last bit fails here.
+## make test-kernels: the unit tests again on other arithmetic for torch: ATen's portable kernels
+## (ATEN_CPU_CAPABILITY=default: no AVX2/AVX-512 paths) and MKL's reproducible mode
+## (MKL_CBWR=COMPATIBLE), each of which rounds sums differently from the default on Intel and AMD
+## processors alike (MKL_ENABLE_INSTRUCTIONS moves no bit on AMD), so a test that hangs on the
+## last bit fails here. tests/kernel_guard.py first shows that KERNEL_ENV moves the bits of a
+## small torch fit on this processor, and stops the target if it does not.
 ## Not repeated: tests that run no torch arithmetic of their own (tooling, physics, closed forms in
-## NumPy, argument checks), since MKL_ENABLE_INSTRUCTIONS changes only PyTorch's kernels.
+## NumPy, argument checks), since these settings change only PyTorch's kernels.
 KERNEL_SKIP := test_lab_environment test_wheel test_nbgrader test_grade_cli test_release \
 	test_sweep test_animation test_grading test_paths test_readme_figures test_bad_input \
 	test_rotations test_ibvs test_wh_cell test_jaco_cell test_cobweb test_rotation_figures \
-	test_mapping_figures test_policy_map test_threshold_view test_camera_error test_book
+	test_mapping_figures test_policy_map test_threshold_view test_camera_error \
+	test_kernel_guard test_fused_build test_book
+KERNEL_ENV := ATEN_CPU_CAPABILITY=default MKL_CBWR=COMPATIBLE
 test-kernels: $(STAMP)
-	MPLBACKEND=Agg MKL_ENABLE_INSTRUCTIONS=SSE4_2 $(PY) -m pytest -n 2 -q -p no:cacheprovider \
+	$(PY) tests/kernel_guard.py $(KERNEL_ENV)
+	MPLBACKEND=Agg $(KERNEL_ENV) $(PY) -m pytest -n 2 -q -p no:cacheprovider \
 		$(foreach t,$(KERNEL_SKIP),--ignore=tests/$(t).py) tests
 
 ## make reproduce: the papers' protocols at full size; report under reports/
