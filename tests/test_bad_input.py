@@ -753,7 +753,7 @@ def test_grader_limits_and_cases(monkeypatch, tmp_path):
     with raises(ValueError, grading.CASE_TIMEOUT_ENV):
         grading.case_timeout()
     with raises(ValueError, "cell_timeout"):
-        batch_grade.grade_folder(tmp_path, release=tmp_path, cell_timeout=math.inf)
+        batch_grade.grade_folder(tmp_path, cell_timeout=math.inf)
     with raises(ValueError, "cases must be a non-empty sequence of Case"):
         grading.check_function("x", "notfn", [])
     with raises(validate.ArgumentTypeError, "cases[0]"):
@@ -771,12 +771,12 @@ def test_a_predicted_number_in_a_string_fails():
     assert not as_text.passed
 
 
-def test_grade_outside_a_checkout_names_release(monkeypatch, tmp_path):
+def test_grade_outside_a_checkout_names_the_option(monkeypatch, tmp_path):
     from course_lib.core import paths
     from course_lib.course import batch_grade
 
     (tmp_path / "sub" / "alice").mkdir(parents=True)
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(paths, "PACKAGE", tmp_path / "site" / "course_lib")
-    with raises(paths.CheckoutNotFound, "(--release DIR)"):
+    with pytest.raises(paths.CheckoutNotFound, match=r"no checkout .* \(--solutions DIR\)$"):
         batch_grade.grade_folder(tmp_path / "sub")

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import platform
 import zipfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -75,13 +76,21 @@ def save_npz(
     return path
 
 
+def _path(path: Any, artifact: str) -> Path:
+    if not isinstance(path, str | os.PathLike):
+        raise validate.ArgumentTypeError(
+            f"path must be a file path (str or Path) of a {artifact}, got {path!r}"
+        )
+    return Path(path)
+
+
 @contextmanager
 def open_npz(path: str | Path, artifact: str, keys: Sequence[str] = ()) -> Iterator[Any]:
     """The open ``.npz`` at ``path`` (no pickles), holding every key in ``keys``.
 
     Errors raised inside the ``with`` block while reading become :class:`ArtifactError`s naming
     ``path`` and ``artifact`` (e.g. "success predictor")."""
-    path = Path(path)
+    path = _path(path, artifact)
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist (expected a {artifact})")
     try:
@@ -108,7 +117,7 @@ def read_json(path: str | Path, artifact: str, keys: Sequence[str] = ()) -> dict
     """The JSON object in ``path`` holding every key in ``keys``: FileNotFoundError or
     :class:`ArtifactError` naming the file, the artifact and what is wrong (not JSON, truncated,
     a list where an object belongs, a key missing)."""
-    path = Path(path)
+    path = _path(path, artifact)
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist (expected a {artifact})")
     try:

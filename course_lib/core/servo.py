@@ -251,6 +251,7 @@ def input_shift(mapping: MotionMap, s_goal: Any, s_ref_learned: Any) -> Callable
 
     The returned mapping takes one S (n,) or rows (k, n), as ``mapping`` does.
     """
+    validate.function(mapping, "mapping", "S -> motion")
     s_goal = as_vector(s_goal, "s_goal")
     s_ref_learned = as_vector(s_ref_learned, "s_ref_learned", s_goal.size)
     offset = s_ref_learned - s_goal
@@ -263,6 +264,7 @@ def input_shift(mapping: MotionMap, s_goal: Any, s_ref_learned: Any) -> Callable
 
 def output_shift(mapping: MotionMap, s_goal: Any) -> Callable[[Any], Vector]:
     """f''(S) = f'(S) − f'(S_g) (eq. 6): the stable pattern moves to S_g."""
+    validate.function(mapping, "mapping", "S -> motion")
     s_goal = as_vector(s_goal, "s_goal")
     m0 = as_vector(mapping(s_goal), "f'(s_goal)")
 
@@ -277,6 +279,7 @@ def output_shift(mapping: MotionMap, s_goal: Any) -> Callable[[Any], Vector]:
 
 def jacobian(func: Callable[[Any], Any], x: Any, eps: float = 1e-6) -> np.ndarray:
     """Central-difference Jacobian ∂func/∂x (rows: outputs, columns: inputs)."""
+    validate.function(func, "func", "x -> values")
     x = as_vector(x, "x")
     validate.positive(eps, "eps")
     h = eps * np.maximum(1.0, np.abs(x))

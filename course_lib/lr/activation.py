@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from course_lib.core import validate
+
 ACTIVATION = 0.9  # LR §IV-A: the SRC acts while max_i |ι_i^H| ≤ 0.9
 
 
@@ -18,14 +20,16 @@ def hand_distance(hand: np.ndarray | None) -> float:
     """max_i |ι_i^H| (LR §VII, Fig. 6); ``inf`` when the hand camera does not see the object."""
     if hand is None:
         return float("inf")
-    return float(np.max(np.abs(np.asarray(hand, dtype=float))))
+    return float(np.max(np.abs(validate.array(hand, "hand (ι_x, ι_y), or None", (2,)))))
 
 
 def inside(distances: np.ndarray, limit: float = ACTIVATION) -> np.ndarray:
     """Elementwise :func:`in_activation_area` of hand distances (max_i |ι_i^H|; inf: unseen)."""
-    return np.asarray(distances, dtype=float) <= limit
+    validate.real(limit, "limit", low=0.0, open_low=True)
+    return validate.array(distances, "distances", finite=False) <= limit
 
 
 def in_activation_area(hand: np.ndarray | None, limit: float = ACTIVATION) -> bool:
     """True if the object is seen with max_i |ι_i^H| ≤ ``limit`` on both axes (LR §IV-A)."""
+    validate.real(limit, "limit", low=0.0, open_low=True)
     return hand_distance(hand) <= limit

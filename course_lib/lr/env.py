@@ -62,6 +62,8 @@ def hold_height(
     margin, so that the tool's tracking lag never takes it past the range. A move back
     towards the range is always kept. ``heights`` None: unchanged."""
     d = np.array(direction, dtype=int)
+    step = validate.positive(step, "step (m)")
+    tool_z = validate.real(tool_z, "tool_z (m)")
     if heights is None:
         return d
     z = float(tool_z) + d[2] * step

@@ -89,6 +89,7 @@ def centre_of_gravity(binary: np.ndarray, min_pixels: int = 1) -> np.ndarray | N
     binary = np.asarray(binary)
     if binary.ndim != 2:
         raise ValueError(f"mask must be 2-D, got shape {binary.shape}")
+    validate.count(min_pixels, "min_pixels", low=1)
     m = cv2.moments((binary > 0).astype(np.uint8), binaryImage=True)
     if m["m00"] < min_pixels:
         return None
