@@ -18,6 +18,9 @@ def _reproduce(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(exc, file=sys.stderr)
         return 2
+    if args.also_arithmetic and args.seeds is None:
+        print("--also-arithmetic adds draws to a sweep: give --seeds too", file=sys.stderr)
+        return 2
     if args.address is not None and args.seeds is None:
         print(
             "--address joins a Ray cluster for a sweep: give --seeds too (e.g. --seeds 0-4),"
@@ -45,6 +48,25 @@ def _reproduce(args: argparse.Namespace) -> int:
     if args.json:
         print(reproduce.dumps(results))
     return 0
+
+
+def _also_arithmetic(items: list[str]) -> dict[str, list[int]]:
+    """``["generic:0-4"]`` → {"generic": [0, 1, 2, 3, 4]} (--also-arithmetic NAME:SEEDS)."""
+    from course_lib.core import arithmetic
+    from course_lib.reproduce import sweep
+
+    out: dict[str, list[int]] = {}
+    for item in items:
+        name, sep, seeds = item.partition(":")
+        if not sep:
+            raise ValueError(
+                f"--also-arithmetic: expected NAME:SEEDS (e.g. generic:0-4), got {item!r}"
+            )
+        arithmetic.env(name)
+        if name in out:
+            raise ValueError(f"--also-arithmetic: {name!r} is given twice")
+        out[name] = sweep.parse_seeds(seeds)
+    return out
 
 
 def _one_section_threads() -> None:
@@ -90,12 +112,16 @@ def _sweep(args: argparse.Namespace) -> int:
 
     try:
         seeds = sweep.parse_seeds(args.seeds)
+        also = _also_arithmetic(args.also_arithmetic or [])
+        sweep.draws(seeds, also)
     except ValueError as exc:
         print(exc, file=sys.stderr)
         return 2
     out = paths.reports(args.out) / f"sweep-{args.target}"
     try:
-        agg = sweep.sweep(args.target, seeds, out, address=args.address, ray_cpus=args.ray_cpus)
+        agg = sweep.sweep(
+            args.target, seeds, out, address=args.address, ray_cpus=args.ray_cpus, also=also
+        )
     except ValueError as exc:
         print(exc, file=sys.stderr)
         return 2
@@ -185,24 +211,6 @@ def _build_kernel(args: argparse.Namespace) -> int:
     return status
 
 
-def _build_kernel(args: argparse.Namespace) -> int:
-    from course_lib.core import fused_rprop
-
-    targets = list(fused_rprop.TARGETS) if args.target == "all" else [args.target]
-    status = 0
-    for target in targets:
-        try:
-            path = fused_rprop.build(target)
-        except fused_rprop.BuildError as exc:
-            print(f"build-kernel: {exc}; NFQ fits will use torch operations", file=sys.stderr)
-            status = 1
-            continue
-        info = fused_rprop.info(fused_rprop.load(path))
-        print(f"fused NFQ kernel ({target}): {path}")
-        print("  {compiler}; {flags}; {target}".format(**info))
-    return status
-
-
 def _seed(text: str) -> int:
     """argparse type of ``--seed``: an integer ≥ 0 (numpy's SeedSequence refuses negatives)."""
     try:
@@ -255,6 +263,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--address", help="with --seeds: join this Ray cluster instead of a local one")
     p.add_argument(
+        "--also-arithmetic",
+        action="append",
+        metavar="NAME:SEEDS",
+        help="with --seeds: more draws, these seeds under another arithmetic of torch's sums"
+        " (generic: ATEN_CPU_CAPABILITY=default with MKL_CBWR=COMPATIBLE), e.g. generic:0-4;"
+        " the summary keys them SEED@NAME",
+    )
+    p.add_argument(
         "--ray-cpus",
         type=int,
         help="the local Ray's CPU count for a run of several sections or seeds, i.e. how many"
@@ -298,19 +314,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--check", action="store_true", help="exit 1 if the README is stale")
     p.add_argument("--readme", help="the README to write (default: the checkout's)")
     p.set_defaults(func=_readme)
-
-    p = sub.add_parser(
-        "build-kernel",
-        help="compile the fused NFQ fit's C kernel into the cache (make's install step runs it)",
-    )
-    p.add_argument(
-        "--target",
-        choices=["native", "x86-64-v3", "all"],
-        default="native",
-        help="native: this processor's build, the one fits use (default); x86-64-v3: the AVX2"
-        " build that bench also times",
-    )
-    p.set_defaults(func=_build_kernel)
 
     p = sub.add_parser(
         "build-kernel",

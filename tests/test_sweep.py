@@ -190,3 +190,45 @@ def test_lr_runs_each_seed_end_to_end_on_a_reduced_protocol(tmp_path):
     assert "lr-src.md" in (tmp_path / "index.md").read_text()
     agg = sweep.aggregate("lr", results)
     assert set(agg["sections"]) == {"lr-src", "lr-combined"}
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_a_draw_under_another_arithmetic_runs_with_it_and_is_recorded(tmp_path):
+    pytest.importorskip("ray")
+    agg = sweep.sweep(
+        "wh", [0], tmp_path, options={"wh": {"config": TINY_WH}}, progress=False, ray_cpus=2,
+        also={"generic": [0]},
+    )  # fmt: skip
+    s = agg["sections"]["wh"]
+    assert agg["failed"] == [] and s["seeds"] == [0, "0@generic"]
+    assert s["arithmetic"]["0"]["aten_cpu_capability"] != "DEFAULT"
+    assert s["arithmetic"]["0@generic"] == {
+        "aten_cpu_capability": "DEFAULT", "ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE"
+    }  # fmt: skip
+    assert (tmp_path / "seed-0@generic" / "figures.json").is_file()
+    values = s["figures"]["train_rms_percent"]["values"]
+    assert set(values) == {"0", "0@generic"} and None not in values.values()
+    path = sweep.update_summary(agg, tmp_path / "committed.json")
+    command = sweep_summary.load_summary(path)["wh"]["command"]
+    assert command.endswith("--seeds 0 --ray-cpus 2 --also-arithmetic generic:0")
+
+
+def test_draws_and_their_folders(tmp_path):
+    assert sweep.draws([0, 1], {"generic": [0]}) == [(0, "default"), (1, "default"), (0, "generic")]
+    with pytest.raises(ValueError, match="arithmetic must be one of"):
+        sweep.draws([0], {"fast": [0]})
+    with pytest.raises(ValueError, match="listed twice"):
+        sweep.draws([0], {"generic": [1, 1]})
+    assert (
+        sweep.draw_folder(lambda s: tmp_path / f"seed-{s}", 3, "generic").name == "seed-3@generic"
+    )
+    assert sweep.draw_folder(lambda s: tmp_path / f"seed-{s}", 3, "default").name == "seed-3"
+
+
+def test_also_arithmetic_needs_a_sweep_and_a_known_name(tmp_path, capsys):
+    code = cli.main(["reproduce", "wh", "--also-arithmetic", "generic:0-4", "--out", str(tmp_path)])
+    assert code == 2 and "give --seeds too" in capsys.readouterr().err
+    code = cli.main(["reproduce", "wh", "--seeds", "0", "--also-arithmetic", "fast:0"])
+    assert code == 2 and "arithmetic must be one of" in capsys.readouterr().err
+    code = cli.main(["reproduce", "wh", "--seeds", "0", "--also-arithmetic", "generic"])
+    assert code == 2 and "expected NAME:SEEDS" in capsys.readouterr().err

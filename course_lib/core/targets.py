@@ -13,6 +13,7 @@ import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from course_lib.core import validate
 from course_lib.core.papers import LR, WH
 
 _OPS = {">=": operator.ge, "<=": operator.le}
@@ -31,6 +32,10 @@ class Target:
     def __post_init__(self) -> None:
         if self.op not in _OPS:
             raise ValueError(f"op must be one of {sorted(_OPS)}, got {self.op!r}")
+        validate.text(self.figure, "figure")
+        validate.text(self.label, "label")
+        validate.real(self.bound, "bound")
+        validate.flag(self.of_median, "of_median")
 
     @property
     def rule(self) -> str:
@@ -82,8 +87,8 @@ class Verdict:
     """How a target fared: the seeds that met it and those that did not (missing included)."""
 
     target: Target
-    held: tuple[int, ...]
-    failed: tuple[int, ...]
+    held: tuple[int | str, ...]  # draws: seeds, or "SEED@ARITHMETIC"
+    failed: tuple[int | str, ...]
     median: float | None
 
     @property
@@ -113,7 +118,7 @@ def verdicts(section: str, summary: Mapping) -> list[Verdict]:
         if t.figure not in entry["figures"]:
             raise ValueError(f"the summary of {section} has no figure {t.figure!r}")
         f = entry["figures"][t.figure]
-        values = {int(s): f["values"].get(str(s)) for s in entry["seeds"]}  # a failed seed: None
+        values = {s: f["values"].get(str(s)) for s in entry["seeds"]}  # a failed draw: None
         held = tuple(s for s, v in values.items() if t.meets(v))
         failed = tuple(s for s, v in values.items() if not t.meets(v))
         out.append(Verdict(t, held, failed, f["median"]))

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from course_lib.core import parallel
+from course_lib.core import arithmetic, parallel
 from course_lib.core.headlines import headlines
 from course_lib.core.progress import bar
 from course_lib.core.summary import SUMMARY, load_summary, summarise
@@ -75,7 +75,8 @@ def processor() -> str:
 
 @dataclass
 class SectionResult:
-    """What one section gave at one seed: its figures, or the error that stopped it."""
+    """What one section gave at one draw (a seed under an arithmetic): its figures, or the error
+    that stopped it; ``probe``: the arithmetic its task computed with (``arithmetic.active``)."""
 
     section: str
     seed: int
@@ -83,10 +84,19 @@ class SectionResult:
     seconds: float
     figures: dict | None = None
     error: str | None = None
+    arithmetic: str = arithmetic.DEFAULT
+    probe: dict | None = None
 
     @property
     def ok(self) -> bool:
         return self.error is None
+
+    @property
+    def draw(self) -> int | str:
+        """The draw's key: the seed at the default arithmetic, else ``"SEED@ARITHMETIC"``."""
+        if self.arithmetic == arithmetic.DEFAULT:
+            return self.seed
+        return arithmetic.draw_key(self.seed, self.arithmetic)
 
 
 @contextlib.contextmanager
@@ -109,20 +119,24 @@ def run_section(
     options: Mapping[str, Mapping[str, Any]] | None = None,
     update_artifacts: bool = False,
     *needed: SectionResult,
+    arithmetic_name: str = arithmetic.DEFAULT,
 ) -> SectionResult:
     """``section`` at ``seed`` in ``folder`` (its report, ``artifacts/``, ``log-SECTION.txt``) on
     ``threads`` torch threads and worker processes; errors are returned. ``needed``: the results
     of the sections whose artifacts it reads (:data:`course_lib.reproduce.NEEDS`); it is not run
-    if one of them failed, since it would read the committed artifacts instead."""
+    if one of them failed, since it would read the committed artifacts instead.
+    ``arithmetic_name``: the draw's arithmetic, set in this task's environment by Ray."""
 
     from course_lib import reproduce
+
+    draw: dict[str, Any] = {"arithmetic": arithmetic_name, "probe": arithmetic.active()}
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     failed = [n.section for n in needed if not n.ok]
     if failed:
         error = f"not run: {', '.join(failed)} failed at seed {seed}"
-        return SectionResult(section, seed, str(folder), 0.0, error=error)
+        return SectionResult(section, seed, str(folder), 0.0, error=error, **draw)
     set_torch_threads(threads)  # a section may set its own count; the next starts afresh
     t0 = time.perf_counter()
     log_path = folder / f"log-{section}.txt"
@@ -134,8 +148,10 @@ def run_section(
         except Exception:
             traceback.print_exc(file=log)
             error = traceback.format_exc(limit=-3).strip()
-            return SectionResult(section, seed, str(folder), time.perf_counter() - t0, error=error)
-    return SectionResult(section, seed, str(folder), time.perf_counter() - t0, figures=figures)
+            seconds = time.perf_counter() - t0
+            return SectionResult(section, seed, str(folder), seconds, error=error, **draw)
+    seconds = time.perf_counter() - t0
+    return SectionResult(section, seed, str(folder), seconds, figures=figures, **draw)
 
 
 # ---------------------------------------------------------------- on Ray
@@ -191,6 +207,26 @@ def priority(sections: Sequence[str], summary: dict | None = None) -> list[str]:
     return sorted(sections, key=lambda s: -level(s))  # stable: report order among equals
 
 
+def draws(seeds: Sequence[int], also: Mapping[str, Sequence[int]] | None = None) -> list:
+    """A sweep's draws as (seed, arithmetic): every seed at the default arithmetic, then
+    ``also[name]``'s seeds under arithmetic ``name`` (:mod:`course_lib.core.arithmetic`)."""
+    out = [(s, arithmetic.DEFAULT) for s in seeds]
+    for name, more in (also or {}).items():
+        arithmetic.env(name)
+        if name == arithmetic.DEFAULT:
+            raise ValueError("also: the default arithmetic's seeds are --seeds")
+        out += [(s, name) for s in more]
+    if len(set(out)) != len(out):
+        raise ValueError(f"a draw is listed twice in {out}")
+    return out
+
+
+def draw_folder(folder: Callable[[int], Path], seed: int, name: str) -> Path:
+    """Where a draw runs: ``folder(seed)``, or beside it ``<folder>@ARITHMETIC``."""
+    base = Path(folder(seed))
+    return base if name == arithmetic.DEFAULT else base.with_name(f"{base.name}@{name}")
+
+
 def run_sections(
     target: str,
     seeds: Sequence[int],
@@ -200,53 +236,65 @@ def run_sections(
     progress: bool = True,
     ray_cpus: int | None = None,
     update_artifacts: bool = False,
+    also: Mapping[str, Sequence[int]] | None = None,
 ) -> list[SectionResult]:
-    """Every section of ``target`` at every seed as one Ray task, in ``folder(seed)``; results in
-    seed order, then report order. Tasks start longest path first (:func:`priority`); one that
-    needs another's artifacts at its seed waits for it. The cores are split evenly between the
-    tasks that can run at once (a chain such as ``lr`` gets them all, ``all``'s sections one
-    each); a task's figures are those of a serial run, which no thread count changes."""
+    """Every section of ``target`` at every draw (:func:`draws`: the seeds, and ``also``'s seeds
+    under other arithmetic) as one Ray task, in :func:`draw_folder`; results in draw order, then
+    report order. A draw under another arithmetic runs in a worker whose environment Ray sets
+    (``runtime_env``), so torch loads with it. Tasks start longest path first
+    (:func:`priority`); one that needs another's artifacts at its draw waits for it. The cores
+    are split evenly between the tasks that can run at once (a chain such as ``lr`` gets them
+    all, ``all``'s sections one each); a task's figures are those of a serial run, which no
+    thread count changes."""
     from course_lib import reproduce
 
     sections = reproduce.resolve(target)
+    todo = draws(seeds, also)
     _check_ray_cpus(ray_cpus, address)
     started = _init_ray(address, ray_cpus)
     import ray
 
     try:
         cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
-        threads = 1 if address else max(1, cpus // (len(seeds) * width(sections)))
+        threads = 1 if address else max(1, cpus // (len(todo) * width(sections)))
         task = ray.remote(num_cpus=threads, max_retries=0)(run_section)
-        refs: dict[tuple[str, int], Any] = {}
+        refs: dict[tuple[str, int, str], Any] = {}
         for section in priority(sections):
-            for seed in seeds:
-                needed = [refs[n, seed] for n in reproduce.NEEDS.get(section, ()) if n in sections]
-                refs[section, seed] = task.remote(
-                    section, seed, str(folder(seed)), threads, options, update_artifacts, *needed
-                )
+            for seed, name in todo:
+                needed = [
+                    refs[n, seed, name] for n in reproduce.NEEDS.get(section, ()) if n in sections
+                ]
+                env = arithmetic.env(name)
+                run = task.options(runtime_env={"env_vars": env}) if env else task
+                refs[section, seed, name] = run.remote(
+                    section, seed, str(draw_folder(folder, seed, name)), threads, options,
+                    update_artifacts, *needed, arithmetic_name=name,
+                )  # fmt: skip
         pending = {ref: key for key, ref in refs.items()}
-        results: dict[tuple[str, int], SectionResult] = {}
+        results: dict[tuple[str, int, str], SectionResult] = {}
         t0 = time.perf_counter()
         with bar(total=len(pending), desc=f"{target} sections", enabled=progress) as done:
             while pending:
                 (ref,), _ = ray.wait(list(pending), num_returns=1)
-                section, seed = pending.pop(ref)
+                section, seed, name = pending.pop(ref)
                 try:
                     r = ray.get(ref)
                 except ray.exceptions.RayError as exc:  # the worker itself died
-                    r = SectionResult(section, seed, str(folder(seed)), time.perf_counter() - t0,
-                                      error=f"{type(exc).__name__}: {exc}")  # fmt: skip
-                results[section, seed] = r
+                    where = str(draw_folder(folder, seed, name))
+                    error = f"{type(exc).__name__}: {exc}"
+                    r = SectionResult(section, seed, where, time.perf_counter() - t0,
+                                      error=error, arithmetic=name)  # fmt: skip
+                results[section, seed, name] = r
                 state = "ok" if r.ok else "FAILED: " + str(r.error).splitlines()[-1]
-                done.write(f"   {section} at seed {seed}: {state} ({r.seconds:.0f} s)",
+                done.write(f"   {section} at draw {r.draw}: {state} ({r.seconds:.0f} s)",
                            file=sys.stderr)  # fmt: skip
                 done.update()
     finally:
         if started:
             ray.shutdown()
-    for seed in seeds:
-        reproduce.write_index(folder(seed))
-    return [results[s, seed] for seed in seeds for s in sections]
+    for seed, name in todo:
+        reproduce.write_index(draw_folder(folder, seed, name))
+    return [results[s, seed, name] for seed, name in todo for s in sections]
 
 
 # ---------------------------------------------------------------- aggregate
@@ -258,29 +306,31 @@ def aggregate(
     wall_s: float | None = None,
     ray_cpus: int | None = None,
 ) -> dict:
-    """Every headline figure of every section of ``target`` over the seeds, from each section's
-    result at each seed (a failed one is listed with its error); ``ray_cpus``: the local Ray's
-    CPU count, where the sweep chose one."""
+    """Every headline figure of every section of ``target`` over the draws (seeds, and seeds
+    under another arithmetic as ``"SEED@NAME"``), from each section's result at each draw (a
+    failed one is listed with its error), with the arithmetic each draw's task computed with;
+    ``ray_cpus``: the local Ray's CPU count, where the sweep chose one."""
     from course_lib import reproduce
 
-    seeds = list(dict.fromkeys(r.seed for r in results))
+    seeds = list(dict.fromkeys(r.draw for r in results))
     sections = {}
     for section in reproduce.resolve(target):
         got = [r for r in results if r.section == section]
         figures = {}
         for h in headlines(section):
-            per_seed = {r.seed: h.read(r.figures or {}) for r in got if r.ok}
-            figures[h.path] = {"label": h.label, "paper": h.paper, **summarise(per_seed)}
+            per_draw = {r.draw: h.read(r.figures or {}) for r in got if r.ok}
+            figures[h.path] = {"label": h.label, "paper": h.paper, **summarise(per_draw)}
         sections[section] = {
-            "seeds": [r.seed for r in got],
-            "failed": {str(r.seed): str(r.error).splitlines()[-1] for r in got if not r.ok},
-            "seconds": {str(r.seed): round(r.seconds, 1) for r in got},
+            "seeds": [r.draw for r in got],
+            "failed": {str(r.draw): str(r.error).splitlines()[-1] for r in got if not r.ok},
+            "seconds": {str(r.draw): round(r.seconds, 1) for r in got},
+            "arithmetic": {str(r.draw): r.probe for r in got if r.probe is not None},
             "figures": figures,
         }
     return {
         "target": target,
         "seeds": seeds,
-        "failed": [s for s in seeds if any(r.seed == s and not r.ok for r in results)],
+        "failed": [s for s in seeds if any(r.draw == s and not r.ok for r in results)],
         "wall_s": None if wall_s is None else round(wall_s, 1),
         "ray_cpus": ray_cpus,
         "processor": processor(),
@@ -302,7 +352,7 @@ def strip_plot(section: str, summary: dict):
     rows = -(-n // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.4 * rows), squeeze=False)
     for ax, f in zip(axes.flat, figs.values(), strict=False):
-        pts = [(int(s), v) for s, v in f["values"].items() if v is not None]
+        pts = [(s, v) for s, v in f["values"].items() if v is not None]
         if pts:
             seeds, vals = zip(*pts, strict=True)
             ax.plot(vals, np.zeros(len(vals)), "o", color="C0", alpha=0.7, label="one seed")
@@ -379,11 +429,13 @@ def sweep(
     options: Mapping[str, Mapping[str, Any]] | None = None,
     progress: bool = True,
     ray_cpus: int | None = None,
+    also: Mapping[str, Sequence[int]] | None = None,
 ) -> dict:
-    """Run a sweep (every section at every seed as a Ray task, :func:`run_sections`, in
-    ``out/seed-K``), aggregate and report it; returns the aggregate. ``address``: a Ray cluster
-    (default: a local Ray on 127.0.0.1); ``options[section]``: keyword arguments of that
-    section's ``run``; ``ray_cpus``: the local Ray's CPU count (default: the machine's cores)."""
+    """Run a sweep (every section at every draw as a Ray task, :func:`run_sections`, in
+    ``out/seed-K`` and ``out/seed-K@NAME``), aggregate and report it; returns the aggregate.
+    ``address``: a Ray cluster (default: a local Ray on 127.0.0.1); ``options[section]``:
+    keyword arguments of that section's ``run``; ``ray_cpus``: the local Ray's CPU count
+    (default: the machine's cores); ``also``: more seeds under another arithmetic."""
     from course_lib import reproduce
 
     reproduce.resolve(target)
@@ -391,14 +443,19 @@ def sweep(
         raise ValueError("seeds: at least one seed is needed")
     out = Path(out).resolve()
     t0 = time.perf_counter()
+
+    def folder(seed: int) -> Path:
+        return out / f"seed-{seed}"
+
     results = run_sections(
-        target, seeds, lambda seed: out / f"seed-{seed}", address, options, progress, ray_cpus
-    )
-    for seed in seeds:
-        figures = {r.section: r.figures for r in results if r.seed == seed and r.ok}
-        text = json.dumps(figures, indent=1, default=str) + "\n"
-        (out / f"seed-{seed}" / "figures.json").write_text(text)
+        target, seeds, folder, address, options, progress, ray_cpus, also=also
+    )  # fmt: skip
+    for seed, name in draws(seeds, also):
+        got = [r for r in results if (r.seed, r.arithmetic) == (seed, name) and r.ok]
+        text = json.dumps({r.section: r.figures for r in got}, indent=1, default=str) + "\n"
+        (draw_folder(folder, seed, name) / "figures.json").write_text(text)
     agg = aggregate(target, results, time.perf_counter() - t0, ray_cpus)
+    agg["also"] = {k: list(v) for k, v in (also or {}).items()}
     path = write_report(agg, out)
     if progress:
         LOG.info(f"   wrote {path}")
@@ -417,8 +474,12 @@ def update_summary(aggregate_: dict, path: Path = SUMMARY) -> Path:
             "processor": aggregate_["processor"],
             "wall_s": aggregate_["wall_s"],
             "command": f"python -m course_lib reproduce {aggregate_['target']} --seeds "
-            + ",".join(map(str, aggregate_["seeds"]))
-            + (f" --ray-cpus {aggregate_['ray_cpus']}" if aggregate_.get("ray_cpus") else ""),
+            + ",".join(str(s) for s in aggregate_["seeds"] if isinstance(s, int))
+            + (f" --ray-cpus {aggregate_['ray_cpus']}" if aggregate_.get("ray_cpus") else "")
+            + "".join(
+                f" --also-arithmetic {k}:{','.join(map(str, v))}"
+                for k, v in aggregate_.get("also", {}).items()
+            ),
         }
     path.write_text(json.dumps(dict(sorted(old.items())), indent=1) + "\n")
     return path
