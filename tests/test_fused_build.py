@@ -166,7 +166,22 @@ def test_the_avx2_and_the_native_build_give_the_same_bits(monkeypatch):
     assert fused_rprop.info(avx2)["target"].startswith(platform.machine() + " avx2: 32-byte")
     if " avx512f" in fused_rprop._cpu_flags() + " ":
         assert "avx512f: 64-byte" in fused_rprop.info(native)["target"]
-    assert fit_bits(avx2, 1) == fit_bits(native, 1) == fit_bits(native, 3)
+    runs = [fit_bits(lib, threads) for lib in (avx2, native) for threads in (1, 3)]
+    assert runs[1:] == runs[:1] * 3
+
+
+@pytest.mark.parametrize("march", ["x86-64-v3", "x86-64-v4"])
+def test_gcc_splits_no_vector_operation_of_the_kernel(march):
+    """The vectors and register blocks fit the target: GCC lowers no vector operation piecewise
+    (the AVX-512 blocks compiled for AVX2 gave 300 such warnings)."""
+    gcc = shutil.which("gcc")
+    if gcc is None or platform.machine() != "x86_64":
+        pytest.skip("needs gcc on x86-64")
+    done = subprocess.run(
+        [gcc, "-O3", f"-march={march}", "-Werror=vector-operation-performance", "-S", "-o",
+         os.devnull, str(fused_rprop.SOURCE)], capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
 
 
 @needs_cc
