@@ -73,3 +73,9 @@ def test_over_seeds_reads_settle_first_under_its_old_name():
     comb = summary["lr-combined"]["figures"]
     comb["combined_success_rate_settle_first"] = fig({"0": 0.95, "1": 0.9})  # a newer summary
     assert hr.over_seeds(summary)["nominal (lr-combined), success"]["seeds_settle_ahead"] == 1
+
+
+def test_discordant_is_the_sign_test_of_any_two_paired_runs():
+    only_a, only_b, p = hr.discordant([G, G, F, F], [F, G, F, G])
+    assert (only_a, only_b) == (1, 1) and p == 1.0
+    assert hr.discordant([G], [G])[2] is None

@@ -59,6 +59,20 @@ def paired_time(a: list, b: list) -> dict[str, Any]:
     return out
 
 
+def discordant(a: list, b: list) -> tuple[int, int, float | None]:
+    """Paired attempts (lists of (reason, time), same order): how many only ``a`` grasped, how
+    many only ``b``, and the exact two-sided McNemar (sign) test on them (None: none differ)."""
+    from scipy.stats import binomtest
+
+    a, b = _outcomes(a, "a"), _outcomes(b, "b")
+    if len(a) != len(b) or not a:
+        raise ValueError(f"need the same, non-zero number of attempts, got {len(a)} and {len(b)}")
+    only_a = sum(x[0] == "grasped" != y[0] for x, y in zip(a, b, strict=True))
+    only_b = sum(y[0] == "grasped" != x[0] for x, y in zip(a, b, strict=True))
+    d = only_a + only_b
+    return only_a, only_b, float(binomtest(only_b, d).pvalue) if d else None
+
+
 def paired(settle: list, at_once: list) -> dict[str, Any]:
     """Compare the two rules on the same attempts (lists of (reason, time), same order).
 
@@ -73,8 +87,7 @@ def paired(settle: list, at_once: list) -> dict[str, Any]:
     if len(a) != len(b) or not a:
         raise ValueError(f"need the same, non-zero number of attempts, got {len(a)} and {len(b)}")
     n = len(a)
-    only_settle = sum(x[0] == "grasped" != y[0] for x, y in zip(a, b, strict=True))
-    only_at_once = sum(y[0] == "grasped" != x[0] for x, y in zip(a, b, strict=True))
+    only_settle, only_at_once, p = discordant(a, b)
     d = only_settle + only_at_once
     out: dict[str, Any] = {
         "attempts": n,
@@ -89,9 +102,8 @@ def paired(settle: list, at_once: list) -> dict[str, Any]:
         "difference_ci95": [0.0, 0.0],
     }
     if d:
-        test = binomtest(only_at_once, d)
-        ci = test.proportion_ci(0.95, method="exact")
-        out["p"] = float(test.pvalue)
+        ci = binomtest(only_at_once, d).proportion_ci(0.95, method="exact")
+        out["p"] = p
         out["difference_ci95"] = [d / n * (2 * ci.low - 1), d / n * (2 * ci.high - 1)]
     out["time_settle_minus_at_once"] = paired_time(a, b)
     return out
