@@ -105,7 +105,9 @@ def run_experiment(
     cell_config: WHCellConfig | None = None,
     progress: bool = False,
 ) -> tuple[WHResult, dict]:
-    """The full protocol; returns the result and the arrays of the figures.
+    """The full protocol; returns the result and the arrays of the figures: the samples and the
+    networks (:func:`_learn`), every condition's servo runs from the same starts
+    (:func:`_servo_runs`), then their summaries (:func:`_conditions`, :func:`_arrays`).
 
     ``progress`` shows tqdm bars on stderr and logs the steps (:mod:`course_lib.core.progress`).
     """
@@ -117,9 +119,39 @@ def run_experiment(
     t0 = time.perf_counter()
     streams = seeding.Streams(seed, STREAMS)
     cell = WHCell(cell_config or WHCellConfig(), seed=streams.int_seed("sample noise"))
-    noisy_cfg = cell.config
-    arrays: dict = {}
+    learned = _learn(cell, config, streams, say, progress)
+    runs = _servo_runs(cell, config, streams, learned, say, progress)
+    arrays = {**learned["arrays"], **_arrays(runs, config)}
+    net, s_ref, outside, faults = learned["net"], runs["s_ref"], runs["outside"], runs["faults"]
+    result = WHResult(
+        learning=learned["learning"],
+        network_offset_at_reference=motion_deg_mm(net(s_ref)).round(4).tolist(),
+        start_draws_rejected=runs["start_rejected"],
+        starts=config.starts,
+        conditions=_conditions(runs, config),
+        miscalibrations=[
+            {"name": n, "key": miscalibration_key(n), "focal_scale": f, "hand_eye_deg": list(r)}
+            for n, f, r in config.miscalibrations
+        ],
+        outside_start_converged=outside.converged,
+        outside_start_image_error_px=float(outside.image_error()[-1]),
+        outside_start_range_error_mm=float(outside.range_error()[-1]),
+        fault_demos={
+            k: {kk: vv for kk, vv in v.items() if kk != "image_error"} for k, v in faults.items()
+        },
+        tracking_error_mm=tracking_error(cell, config, streams.rng("tracking")),
+        seconds=round(time.perf_counter() - t0, 1),
+    )
+    cell.close()
+    return result, arrays
 
+
+def _learn(
+    cell: WHCell, config: WHConfig, streams: seeding.Streams, say: Callable, progress: bool
+) -> dict:
+    """WH §III's samples, the 12×h×6 MLP by CG (with noisy copies), the linear map, the MLP
+    without copies; the learning figures and arrays."""
+    arrays: dict = {}
     say(f"collecting {config.samples} + {config.test_samples} samples")
     total = config.samples + config.test_samples
     with bar(total=total, desc="samples", enabled=progress) as samples:
@@ -150,11 +182,26 @@ def run_experiment(
     )
     arrays.update(history=history, **{f"net_{k}": v for k, v in net.arrays().items()})
 
+    return {"net": net, "linear": linear, "plain": plain, "norm": norm, "learning": learning,
+            "arrays": arrays}  # fmt: skip
+
+
+def _servo_runs(
+    cell: WHCell,
+    config: WHConfig,
+    streams: seeding.Streams,
+    learned: dict,
+    say: Callable,
+    progress: bool,
+) -> dict:
+    """Every condition's runs from the same starts: the MLP (output and input shift, ρ = 1,
+    without noisy copies, a single reading, a new goal, noise-free), the linear map, Broyden,
+    calibrated and miscalibrated IBVS, a start outside the data, and the fault demonstrations."""
+    net, linear, plain, norm = (learned[k] for k in ("net", "linear", "plain", "norm"))
     cell.rng = streams.rng("servo noise")
     cell.place(cell.reference)
     s_ref_single = cell.sense()  # one noisy look at the reference
     s_ref = goal_pattern(cell, config.goal_readings)  # S_ref as the servo uses it
-    offset = motion_deg_mm(net(s_ref)).round(4).tolist()
     s_true = cell.read(noise=False).vector  # the noise-free reference pattern
     say(f"drawing {config.starts} starts at least {config.start_min_error} (px, px, mm) away")
     _, starts, start_rejected = collect_usable(
@@ -178,6 +225,22 @@ def run_experiment(
     outside = servo_run(
         cell, servo.output_shift(net, s_ref), motion_si(config.outside_start), s_ref, ref, config
     )
+    baselines = _baseline_runs(cell, config, linear, s_ref, s_scale, runs_of)
+    variants = _mlp_variants(cell, config, net, plain, s_ref, s_ref_single, runs_of, say)
+    say("fault demonstrations")
+    faults = fault_demos(cell, net, starts[0], s_ref, config)
+
+    return {
+        "s_ref": s_ref, "starts": starts, "start_rejected": start_rejected, "outside": outside,
+        "mlp": mlp_runs, **variants, **baselines, "faults": faults,
+    }  # fmt: skip
+
+
+def _baseline_runs(
+    cell: WHCell, config: WHConfig, linear, s_ref: np.ndarray, s_scale, runs_of: Callable
+) -> dict:
+    """WH Table II's other methods: the linear map, Broyden, calibrated and miscalibrated IBVS."""
+    ref = cell.reference
     lin_runs = runs_of(
         "linear map, output shift",
         lambda m: servo_run(cell, servo.output_shift(linear, s_ref), m, s_ref, ref, config),
@@ -201,6 +264,23 @@ def run_experiment(
             return servo_run(cell, f, m, s_ref, ref, config)
 
         miscal_runs[name] = runs_of(f"IBVS, {name}", run_miscalibrated)
+    return {"linear": lin_runs, "broyden": broyden_runs, "ibvs": ibvs_runs,
+            "miscalibrated": miscal_runs}  # fmt: skip
+
+
+def _mlp_variants(
+    cell: WHCell,
+    config: WHConfig,
+    net,
+    plain,
+    s_ref: np.ndarray,
+    s_ref_single: np.ndarray,
+    runs_of: Callable,
+    say: Callable,
+) -> dict:
+    """The MLP's ablations: input shift, ρ = 1, without noisy copies, a single reading of
+    S_ref, a new goal by output shift, and the noise-free cell."""
+    ref, noisy_cfg = cell.reference, cell.config
     say("measuring the stable pattern S'_ref of the unshifted network")
     s_stable = measure_stable_pattern(cell, net, config)
     input_runs = runs_of(
@@ -241,27 +321,38 @@ def run_experiment(
     )
     cell.config = noisy_cfg
 
-    say("fault demonstrations")
-    faults = fault_demos(cell, net, starts[0], s_ref, config)
+    return {"input": input_runs, "rho_one": rho_one_runs, "plain": plain_runs,
+            "plain_rho_one": plain_rho_one_runs, "single": single_runs, "goal": goal_runs,
+            "free": free_runs}  # fmt: skip
 
-    conditions = {
-        "mlp_output_shift": summarise(mlp_runs, config),
-        "mlp_input_shift": summarise(input_runs, config),
-        "mlp_single_reading_goal": summarise(single_runs, config),
-        "mlp_rho_one": summarise(rho_one_runs, rho_one),
-        "mlp_no_jitter": summarise(plain_runs, config),
-        "mlp_no_jitter_rho_one": summarise(plain_rho_one_runs, rho_one),
-        "mlp_noise_free": summarise(free_runs, config),
-        "mlp_new_goal": summarise(goal_runs, config),
-        "linear_output_shift": summarise(lin_runs, config),
-        "broyden": summarise(broyden_runs, config),
-        "ibvs": summarise(ibvs_runs, config),
-        **{miscalibration_key(n): summarise(r, config) for n, r in miscal_runs.items()},
-        "outside_start": summarise([outside], config),
+
+def _conditions(runs: dict, config: WHConfig) -> dict:
+    """Table II's summary of each condition's runs."""
+    rho_one = replace(config, rho=1.0)
+    return {
+        "mlp_output_shift": summarise(runs["mlp"], config),
+        "mlp_input_shift": summarise(runs["input"], config),
+        "mlp_single_reading_goal": summarise(runs["single"], config),
+        "mlp_rho_one": summarise(runs["rho_one"], rho_one),
+        "mlp_no_jitter": summarise(runs["plain"], config),
+        "mlp_no_jitter_rho_one": summarise(runs["plain_rho_one"], rho_one),
+        "mlp_noise_free": summarise(runs["free"], config),
+        "mlp_new_goal": summarise(runs["goal"], config),
+        "linear_output_shift": summarise(runs["linear"], config),
+        "broyden": summarise(runs["broyden"], config),
+        "ibvs": summarise(runs["ibvs"], config),
+        **{miscalibration_key(n): summarise(r, config) for n, r in runs["miscalibrated"].items()},
+        "outside_start": summarise([runs["outside"]], config),
     }
+
+
+def _arrays(runs: dict, config: WHConfig) -> dict:
+    """The arrays of the figures: error curves per condition, Table II's feature errors."""
+    mlp_runs, s_ref, outside = runs["mlp"], runs["s_ref"], runs["outside"]
     k = config.report_step
+    arrays: dict = {}
     arrays.update(
-        starts=starts,
+        starts=runs["starts"],
         image_error=np.array([pad(r.image_error(), config.max_steps + 1) for r in mlp_runs]),
         range_error=np.array([pad(r.range_error(), config.max_steps + 1) for r in mlp_runs]),
         first_features=feature_errors(mlp_runs[0].sensors, s_ref),
@@ -276,35 +367,15 @@ def run_experiment(
         outside_range_error=outside.range_error(),
         outside_features=feature_errors(outside.sensors, s_ref),
     )
-    named = [("linear", lin_runs), ("broyden", broyden_runs), ("goal", goal_runs)]
-    named += [("ibvs", ibvs_runs)] + [(miscalibration_key(n), r) for n, r in miscal_runs.items()]
-    for name, runs in named:
+    named = [(n, runs[n]) for n in ("linear", "broyden", "goal", "ibvs")]
+    named += [(miscalibration_key(n), r) for n, r in runs["miscalibrated"].items()]
+    for name, group in named:
         arrays[f"{name}_image_error"] = np.array(
-            [pad(r.image_error(), config.max_steps + 13) for r in runs]
+            [pad(r.image_error(), config.max_steps + 13) for r in group]
         )
-    for name, demo in faults.items():
+    for name, demo in runs["faults"].items():
         arrays[f"fault_{name}_image_error"] = demo["image_error"]
-    result = WHResult(
-        learning=learning,
-        network_offset_at_reference=offset,
-        start_draws_rejected=start_rejected,
-        starts=config.starts,
-        conditions=conditions,
-        miscalibrations=[
-            {"name": n, "key": miscalibration_key(n), "focal_scale": f, "hand_eye_deg": list(r)}
-            for n, f, r in config.miscalibrations
-        ],
-        outside_start_converged=outside.converged,
-        outside_start_image_error_px=float(outside.image_error()[-1]),
-        outside_start_range_error_mm=float(outside.range_error()[-1]),
-        fault_demos={
-            k: {kk: vv for kk, vv in v.items() if kk != "image_error"} for k, v in faults.items()
-        },
-        tracking_error_mm=tracking_error(cell, config, streams.rng("tracking")),
-        seconds=round(time.perf_counter() - t0, 1),
-    )
-    cell.close()
-    return result, arrays
+    return arrays
 
 
 def tracking_error(cell: WHCell, config: WHConfig, rng: np.random.Generator, n: int = 50) -> dict:
