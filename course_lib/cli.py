@@ -194,6 +194,8 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _build_kernel(args: argparse.Namespace) -> int:
+    import shutil
+
     from course_lib.core import fused_rprop
 
     targets = list(fused_rprop.TARGETS) if args.target == "all" else [args.target]
@@ -208,6 +210,9 @@ def _build_kernel(args: argparse.Namespace) -> int:
         info = fused_rprop.info(fused_rprop.load(path))
         print(f"fused NFQ kernel ({target}): {path}")
         print("  {compiler}; {flags}; {target}".format(**info))
+        if not path.is_relative_to(fused_rprop.cache_dir()):  # no cache: nothing to keep
+            shutil.rmtree(path.parent, ignore_errors=True)
+            status = 1
     return status
 
 

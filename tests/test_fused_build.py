@@ -185,11 +185,17 @@ def test_gcc_splits_no_vector_operation_of_the_kernel(march):
 
 
 @needs_cc
-def test_build_kernel_command_builds_and_names_the_build(capsys, monkeypatch):
+def test_build_kernel_command_builds_and_names_the_build(capsys, monkeypatch, tmp_path):
     assert cli.main(["build-kernel"]) == 0
     out = capsys.readouterr().out
     assert f"fused NFQ kernel (native): {fused_rprop.find()}" in out
     assert f"{fused_rprop.info(fused_rprop.library())['flags']}" in out
+    (tmp_path / "a_file").write_text("not a folder")
+    monkeypatch.setenv("COURSE_LIB_CACHE", str(tmp_path / "a_file" / "cache"))
+    assert cli.main(["build-kernel"]) == 1  # built, but there is no cache to keep it in
+    private = capsys.readouterr().out.split("(native): ")[1].split()[0]
+    assert private.endswith(".so") and not os.path.exists(private)
+    monkeypatch.delenv("COURSE_LIB_CACHE")
     monkeypatch.setenv("CC", "no-such-compiler-cc")
     assert cli.main(["build-kernel"]) == 1
     assert "NFQ fits will use torch operations" in capsys.readouterr().err

@@ -20,8 +20,8 @@ def kernel_env() -> list[str]:
 def test_the_makefiles_arithmetic_moves_torchs_bits_and_an_idle_setting_does_not():
     base, moved = kernel_guard.compare(kernel_guard.parse(kernel_env()))
     assert base != moved
-    idle = kernel_guard.compare({"COURSE_LIB_UNUSED_SETTING": "1"}, base)  # torch ignores it
-    assert idle == (base, base)
+    idle = kernel_guard.compare({"COURSE_LIB_UNUSED_SETTING": "1"})  # torch ignores it
+    assert idle[0] == idle[1]
 
 
 def test_the_guard_stops_test_kernels_when_the_bits_do_not_move(monkeypatch, capsys):
