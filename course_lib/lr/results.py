@@ -9,7 +9,7 @@ loader names the file and says what is wrong with it when it cannot be read
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict, cast
 
 from course_lib.core import artifacts, paths
 
@@ -26,21 +26,116 @@ PROBES_RESULTS = paths.DATA / "lr_probes.json"
 DQN_SUMMARY = paths.DATA / "lr_dqn_summary.json"
 
 
-def load_src(path: str | Path = SRC_RESULTS) -> dict[str, Any]:
+class SRCFigures(TypedDict):
+    """``reproduce lr-src``'s figures (the sweep's headlines among them), LR §VI-B–D."""
+
+    predictor_samples: int
+    predictor_heldout_samples: int
+    predictor_heldout_accuracy: float
+    predictor_precision_at_threshold: float
+    predictor_recall_at_threshold: float
+    predictor_threshold: float
+    nfq_episodes: int
+    nfq_offline_updates: int
+    nfq_updates: int
+    nfq_transitions: int
+    policies_all_success: int
+    best_policy: int
+    src_policy: str
+    src_success_rate: float
+    src_success_rate_best_policy: float
+    src_eval_starts: int
+    src_eval_object_positions: int
+    src_mean_steps: float | None
+    src_outcomes: dict[str, int]
+    fig5_failures_in_activation_area: int
+    fig5_starts_in_activation_area: int
+    interaction_time_s: float
+    predictor_interaction_s: float
+    predictor_seconds: float
+    nfq_seconds: float
+    evaluation_seconds: float
+
+
+class SRCResults(TypedDict):
+    """The file ``lr_src_results.json``."""
+
+    figures: SRCFigures
+    metadata: dict[str, Any]
+    selection: list[dict[str, Any]]  # LR §VI-C,D's table, one row per kept policy
+    predictor_history: list[float]  # σ's loss per epoch
+    episodes: list[dict[str, Any]]  # NFQ's episodes: steps, outcome, …
+    final: list[dict[str, Any]]  # the final evaluation: start, bowl, outcome, steps
+    final_best_policy: list[str]  # the outcomes of LR's one policy on the same starts
+    trajectories: list[list[list[float]]]  # hand-image paths of successful runs
+    fig5: dict[str, Any]  # Fig. 5's grid: failures, active, …
+
+
+class CombinedResults(TypedDict):
+    """The file ``lr_combined_results.json`` (LR §VII–VIII)."""
+
+    headline: dict[str, Any]
+    paper: dict[str, Any]
+    protocol: dict[str, Any]
+    lrc: dict[str, Any]  # the LRC's held-out errors and Fig. 6's grid
+    combined: dict[str, Any]  # the attempts: combined, oracle, pursuit, robustness, noise
+    short_range: str
+    short_range_sha256: dict[str, str]
+    seed: int
+    command: str
+    versions: dict[str, str]
+
+
+class ProbeResults(TypedDict):
+    """The file ``lr_probes.json``: Fig. 6 against a worse LRC, the hand-over rules."""
+
+    headline: dict[str, Any]
+    protocol: dict[str, Any]
+    activation_radius_m: dict[str, Any]
+    fig6: dict[str, Any]
+    handover: dict[str, Any]
+    short_range: str
+    short_range_sha256: dict[str, str]
+    seconds: dict[str, float]
+    seed: int
+    command: str
+    versions: dict[str, str]
+
+
+class DQNSummary(TypedDict):
+    """The file ``lr_dqn_summary.json``: DQN's success per budget over seeds."""
+
+    command: str
+    processor: str
+    nfq_budget_transitions: int
+    budgets: dict[str, dict[str, float]]
+    success_rate: dict[str, dict[str, Any]]
+    not_reached: dict[str, list[str]]
+    seeds: dict[str, dict[str, Any]]
+
+
+def load_src(path: str | Path = SRC_RESULTS) -> SRCResults:
     """``reproduce lr-src``'s results: figures, tables, maps, trajectories."""
-    return artifacts.read_json(path, "lr-src results file", ("figures",))
+    return cast(SRCResults, artifacts.read_json(path, "lr-src results file", ("figures",)))
 
 
-def load_combined(path: str | Path = COMBINED_RESULTS) -> dict[str, Any]:
+def load_combined(path: str | Path = COMBINED_RESULTS) -> CombinedResults:
     """``reproduce lr-combined``'s results: the LRC's Fig. 6 and the combined system's runs."""
-    return artifacts.read_json(path, "lr-combined results file", ("headline", "lrc", "combined"))
+    return cast(
+        CombinedResults,
+        artifacts.read_json(path, "lr-combined results file", ("headline", "lrc", "combined")),
+    )
 
 
-def load_probes(path: str | Path = PROBES_RESULTS) -> dict[str, Any]:
+def load_probes(path: str | Path = PROBES_RESULTS) -> ProbeResults:
     """``reproduce lr-probes``'s results: Fig. 6 against a worse LRC, the hand-over rules."""
-    return artifacts.read_json(path, "lr-probes results file", ("fig6", "handover"))
+    return cast(
+        ProbeResults, artifacts.read_json(path, "lr-probes results file", ("fig6", "handover"))
+    )
 
 
-def load_dqn_summary(path: str | Path = DQN_SUMMARY) -> dict[str, Any]:
+def load_dqn_summary(path: str | Path = DQN_SUMMARY) -> DQNSummary:
     """The DQN comparison over seeds (``reproduce.lr_dqn.write_summary``)."""
-    return artifacts.read_json(path, "DQN summary", ("budgets", "success_rate", "seeds"))
+    return cast(
+        DQNSummary, artifacts.read_json(path, "DQN summary", ("budgets", "success_rate", "seeds"))
+    )

@@ -22,6 +22,7 @@ from course_lib.lr.cell import JacoCell
 from course_lib.lr.results import GRASP_TESTS as TESTS_FILE
 from course_lib.lr.results import SRC_COMMAND as COMMAND
 from course_lib.lr.results import SRC_RESULTS as RESULTS_FILE
+from course_lib.lr.results import SRCFigures
 from course_lib.lr.src_protocol import (
     STREAMS,
     SRCProtocol,
@@ -91,7 +92,7 @@ def _figures(report: Report, pred: dict, result, fmap: dict, traj, n_bowls: int)
     report.figure(fig, "training", "NFQ episodes and SRC trajectories in the hand image")
 
 
-def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> dict:
+def run(seed: int, report: Report, protocol: SRCProtocol = SRCProtocol()) -> SRCFigures:
     """The whole protocol; writes the artifacts and the report section, returns the figures."""
     t0 = time.perf_counter()
     p = protocol
@@ -166,12 +167,14 @@ def _evaluate(
     return {"sel": sel, "q": q, "final": final, "single_final": single_final, "fmap": fmap}
 
 
-def _headline(pred: dict, config, result, ev: dict, p: SRCProtocol, period: float, seconds):
+def _headline(
+    pred: dict, config, result, ev: dict, p: SRCProtocol, period: float, seconds
+) -> SRCFigures:
     """The section's figures (the sweep's headlines among them)."""
     sel, final, single_final, fmap = ev["sel"], ev["final"], ev["single_final"], ev["fmap"]
     cfg = pred["predictor"].config
     interaction = sum(e["steps"] for e in result.episodes) * period
-    figures = {
+    figures: SRCFigures = {
         "predictor_samples": len(pred["train"]),
         "predictor_heldout_samples": len(pred["held"]),
         "predictor_heldout_accuracy": round(pred["accuracy"], 4),
@@ -202,7 +205,9 @@ def _headline(pred: dict, config, result, ev: dict, p: SRCProtocol, period: floa
     return figures
 
 
-def _save_results(report: Report, meta: dict, figures: dict, pred: dict, config, result, ev: dict):
+def _save_results(
+    report: Report, meta: dict, figures: SRCFigures, pred: dict, config, result, ev: dict
+):
     """The SRC's policy and the results file; returns the trajectories shown."""
     sel, q, final, single_final, fmap = (
         ev[k] for k in ("sel", "q", "final", "single_final", "fmap")
@@ -239,7 +244,9 @@ def _save_results(report: Report, meta: dict, figures: dict, pred: dict, config,
     return traj
 
 
-def _text(report: Report, p: SRCProtocol, pred: dict, config, result, figures: dict, ev, traj):
+def _text(
+    report: Report, p: SRCProtocol, pred: dict, config, result, figures: SRCFigures, ev, traj
+):
     """The report section's text, figures and tables."""
     cfg = pred["predictor"].config
     sel, fmap = ev["sel"], ev["fmap"]
