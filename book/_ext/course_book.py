@@ -87,7 +87,7 @@ def reproduce_page() -> str:
             "the paper's value where the paper gives one. The table is written when the book is "
             f"built, from the committed summary `{SUMMARY.relative_to(SUMMARY.parents[2])}`; the "
             "lines under it say on which processor, with which command and in how long each "
-            "section's sweep ran. The chapters walk through seed 0 of the same runs.",
+            "section's sweep ran.",
             "",
             readme_figures.table(load_summary()),
             "",
@@ -223,7 +223,14 @@ def api_links(app: Sphinx, doctree: nodes.document, docname: str) -> None:
 
 # "Chapter 05", "Chapters 02–03", "Ch. 06": the numbers become links to the chapters
 CHAPTER_REF = re.compile(r"\b(?:Chapters?|Ch\.)\s+\d\d(?:\s*(?:–|-|,|and|or|to)\s*\d\d)*")
-NO_LINKS = (nodes.reference, nodes.literal, nodes.title, nodes.FixedTextElement, nodes.raw)
+NO_LINKS = (
+    nodes.reference,
+    nodes.literal,
+    nodes.title,
+    nodes.FixedTextElement,
+    nodes.raw,
+    nodes.math,
+)
 
 
 def _linkable(node: nodes.Node) -> bool:
@@ -265,8 +272,7 @@ def on_doctree_resolved(app: Sphinx, doctree: nodes.document, docname: str) -> N
     if docname.startswith(CHAPTERS):
         chapter_header(app, doctree, docname)
         api_links(app, doctree, docname)
-    if not docname.startswith("book/api/"):
-        chapter_links(app, doctree, docname)
+    chapter_links(app, doctree, docname)  # the API's docstrings name chapters too
 
 
 # ---------------------------------------------------------------- files beside the pages
