@@ -130,11 +130,13 @@ def test_the_src_takes_charge_only_at_its_heights(model):
     assert runs["ablation"].frames[0].mode == combined.SRC  # LR's image rule alone
 
 
-def test_in_heights():
-    assert combined.in_heights(0.5, None)
-    assert combined.in_heights(0.08, (0.08, 0.12)) and combined.in_heights(0.12, (0.08, 0.12))
-    assert not combined.in_heights(0.121, (0.08, 0.12))
-    assert not combined.in_heights(0.079, (0.08, 0.12))
+def test_the_hand_over_s_height_band():
+    def src_acts(z):
+        return combined.choose_mode(np.zeros(2), np.zeros(2), tool_z=z, heights=(0.08, 0.12))
+
+    assert combined.choose_mode(np.zeros(2), np.zeros(2), tool_z=0.5, heights=None) == "src"
+    assert src_acts(0.08) == src_acts(0.12) == src_acts(0.12 + 1e-12) == "src"  # BAND_SLACK
+    assert src_acts(0.121) == src_acts(0.079) == "lrc"
 
 
 def test_object_out_of_sight_holds_still_and_gives_up(model):

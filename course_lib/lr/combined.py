@@ -47,11 +47,14 @@ from numpy.typing import ArrayLike
 from course_lib.core import validate
 from course_lib.lr.activation import ACTIVATION, in_activation_area
 from course_lib.lr.long_range import LongRangeController
+from course_lib.lr.success import within_heights
 from course_lib.lr.types import Cell, HandObservation
 
 SRC = "src"
 LRC = "lrc"
 HOLD = "hold"
+# m: a tool held at the band's edge counts as in it, whatever the last bits of its height
+BAND_SLACK = 1e-9
 
 
 @dataclass(frozen=True)
@@ -93,15 +96,10 @@ def choose_mode(
     object, else "hold" (sensor fault: stand still). With the table camera blind the SRC acts
     at any height."""
     if in_activation_area(hand, activation):
-        if table is None or tool_z is None or in_heights(tool_z, heights):
+        if table is None or tool_z is None or within_heights(tool_z, heights, BAND_SLACK):
             return SRC
         return LRC  # the LRC brings the tool to the SRC's heights first
     return LRC if table is not None else HOLD
-
-
-def in_heights(tool_z: float, heights: tuple[float, float] | None) -> bool:
-    """τ_z within ``heights`` (None: every height is)."""
-    return heights is None or heights[0] - 1e-9 <= float(tool_z) <= heights[1] + 1e-9
 
 
 class ShortRangePolicy(Protocol):

@@ -81,9 +81,11 @@ def check_heights(heights: tuple[float, float] | None) -> None:
         raise ValueError(f"heights must be None or (low, high) with 0 < low < high, got {heights}")
 
 
-def within_heights(tool: np.ndarray, heights: tuple[float, float] | None) -> bool:
-    """True if no height range is set or the tool height τ_z lies within it."""
-    return heights is None or bool(heights[0] <= tool[2] <= heights[1])
+def within_heights(tool_z: float, heights: tuple[float, float] | None, slack: float = 0.0) -> bool:
+    """True if no height range is set or the tool height τ_z lies within it, widened by
+    ``slack`` (m) at both ends: the one test of the height band, for σ's goal (no slack) and the
+    combined system's hand-over (:data:`course_lib.lr.combined.BAND_SLACK`)."""
+    return heights is None or bool(heights[0] - slack <= float(tool_z) <= heights[1] + slack)
 
 
 def is_goal(
@@ -100,7 +102,7 @@ def is_goal(
     tool = validate.array(tool, "tool (τ_x, τ_y, τ_z in m)", (3,))
     validate.real(threshold, "threshold", low=0.0, high=1.0, open_low=True)
     check_heights(heights)
-    return bool(sigma >= threshold) and within_heights(tool, heights)
+    return bool(sigma >= threshold) and within_heights(tool[2], heights)
 
 
 def _points(points: ArrayLike) -> np.ndarray:
