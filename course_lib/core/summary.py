@@ -6,14 +6,14 @@ seed with its median and range; :mod:`course_lib.reproduce.sweep` writes it.
 
 from __future__ import annotations
 
-import json
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from course_lib.core import paths
+from course_lib.core import artifacts, paths
 
 SUMMARY = paths.DATA / "sweep_summary.json"
 BOOTSTRAP_RESAMPLES = 9999  # the median interval's bootstrap
@@ -51,18 +51,30 @@ def summarise(values: Mapping[Any, float | None]) -> dict:
 
 
 def load_summary(path: Path = SUMMARY) -> dict:
-    """The committed sweep summary: {section: {seeds, failed, figures, processor, ...}}."""
-    if not Path(path).exists():
+    """The committed sweep summary: {section: {seeds, failed, figures, processor, ...}};
+    FileNotFoundError or ArtifactError naming the file and what is wrong with it."""
+    if isinstance(path, str | os.PathLike) and not Path(path).exists():
         raise FileNotFoundError(
             f"{path} not found: run `python -m course_lib reproduce SECTION --seeds 0-4 "
             "--update-artifacts`"
         )
-    return json.loads(Path(path).read_text())
+    data = artifacts.read_json(path, "sweep summary")
+    if not data:
+        raise artifacts.ArtifactError(f"{path} is not a sweep summary: it holds no section")
+    for section, entry in data.items():
+        if not isinstance(entry, dict) or not {"seeds", "failed", "figures"} <= set(entry):
+            raise artifacts.ArtifactError(
+                f"{path} is not a sweep summary: section {section!r} lacks seeds, failed or figures"
+            )
+    return data
 
 
 def quote(section: str, figure: str, digits: int = 3, summary: dict | None = None) -> str:
     """A headline figure as the chapters print it: ``0.99 (median of 5 seeds, 0.96–1.00)``."""
-    s = (summary or load_summary())[section]
+    sections = summary or load_summary()
+    if section not in sections:
+        raise ValueError(f"section: {section!r} is not in the summary: {sorted(sections)}")
+    s = sections[section]
     if figure not in s["figures"]:
         raise ValueError(f"figure: {figure!r} is not a headline of {section}: {list(s['figures'])}")
     f = s["figures"][figure]

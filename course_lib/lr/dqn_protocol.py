@@ -47,6 +47,9 @@ class DQNProtocol:
             raise ValueError(f"multiples must be increasing, got {self.multiples}")
         validate.real(self.exploration, "exploration", low=0.0, high=1.0, open_low=True)
         validate.count(self.threads, "threads", low=1)
+        validate.flag(self.retrain_predictor, "retrain_predictor")
+        if not isinstance(self.src, src_protocol.SRCProtocol):
+            raise validate.ArgumentTypeError(f"src must be an SRCProtocol, got {self.src!r}")
 
 
 def final_starts(cell: JacoCell, seed: int, p: src_protocol.SRCProtocol) -> list:
