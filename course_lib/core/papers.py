@@ -28,10 +28,13 @@ WH_TABLE_II = {  # WH Table II: (ΔX, ΔY px, Δd mm) per feature, start and con
     ],
 }
 
+GRASP_TESTS = 189  # LR §VI-B: grasp tests that train σ
+LRC_PAIRS = 758  # LR §VII: table-camera pairs that train the LRC
+
 LR = {
-    "grasp_tests": 189,  # LR §VI-B: grasp tests that train σ
+    "grasp_tests": GRASP_TESTS,
     "src_robot_time_min": 35.0,  # LR §VI-D: robot time of the SRC's training (min)
-    "lrc_pairs": 758,  # LR §VII: table-camera pairs that train the LRC
+    "lrc_pairs": LRC_PAIRS,
     "lrc_max_hand_distance": 0.8006,  # LR Fig. 6: the peak of the distribution
     "combined_mean_time_s": 4.06,  # LR §VIII: mean time per grasp of the combined system
     "human_mean_time_s": 4.35,  # LR §VIII: a human with a three-axis joystick

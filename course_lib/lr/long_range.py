@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from course_lib.core import artifacts, nets, validate
+from course_lib.core import artifacts, nets, papers, validate
 from course_lib.core.bisection import bisect
 from course_lib.lr.activation import ACTIVATION, hand_distance
 from course_lib.lr.types import Cell, HandObservation
@@ -38,7 +38,7 @@ from course_lib.lr.types import Cell, HandObservation
 class LRCConfig:
     """The LRC's defaults (LR §VII)."""
 
-    n_pairs: int = 758  # training pairs (ι^T, τ) (LR §VII)
+    n_pairs: int = papers.LRC_PAIRS  # training pairs (ι^T, τ) (LR §VII)
     hidden: tuple[int, ...] = (20, 20)  # two hidden layers of 20 sigmoid units (LR §VII)
     epochs: int = 300  # Rprop iterations, after which the training error converged (LR §VII)
     height: float = 0.10  # m: fixed tool height τ_z of the LRC's target (LR §VII, = SRC start)

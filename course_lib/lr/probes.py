@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from course_lib.core import seeding, validate
+from course_lib.core import papers, seeding, validate
 from course_lib.core.progress import bar
 from course_lib.lr import combined, evaluation, handover, long_range
 from course_lib.lr.activation import ACTIVATION, in_activation_area, inside
@@ -52,7 +52,7 @@ class ProbeProtocol:
     grid_y: float = 0.08  # m: as the full Fig. 6 (evaluation.EvaluationProtocol.grid_y)
     biases: tuple[float, ...] = (0.0, 0.04, 0.08, 0.12, 0.16, 0.20)  # m: LRC bias
     bias_directions: int = 8  # fixed bias directions, every 360°/n
-    train_sizes: tuple[int, ...] = (758, 200, 50, 20, 10, 5)  # LRC training pairs (LR: 758)
+    train_sizes: tuple[int, ...] = (papers.LRC_PAIRS, 200, 50, 20, 10, 5)  # LRC pairs
     train_draws: int = 3  # subsets (and weight seeds) per size
     activation_reach: float = 0.25  # m: the activation-area scan's furthest tool offset
     replicates: int = 3  # hand-over: independent seeds (LRC weights and situations)
@@ -69,7 +69,13 @@ class ProbeProtocol:
         if list(self.biases) != sorted(self.biases) or not self.biases:
             raise ValueError(f"biases must be ascending and not empty, got {self.biases}")
         validate.count(self.bias_directions, "bias_directions", low=1)
-        validate.counts(self.train_sizes, "train_sizes", len(self.train_sizes), low=2, high=758)
+        validate.counts(
+            self.train_sizes,
+            "train_sizes",
+            len(self.train_sizes),
+            low=2,
+            high=papers.LRC_PAIRS,
+        )
         for name in ("train_draws", "replicates", "attempts"):
             validate.count(getattr(self, name), name, low=1)
         validate.positive(self.activation_reach, "activation_reach")
@@ -83,7 +89,7 @@ REDUCED = ProbeProtocol(
     grid=(2, 2),
     biases=(0.0, 0.16),
     bias_directions=2,
-    train_sizes=(758, 5),
+    train_sizes=(papers.LRC_PAIRS, 5),
     train_draws=1,
     replicates=1,
     attempts=2,

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from course_lib.core import artifacts, validate
+from course_lib.core import artifacts, papers, validate
 from course_lib.core.nets import RpropConfig, mlp, predict, train_rprop
 from course_lib.core.step_training import StepRule, train_with_step
 from course_lib.lr.types import Cell, HandObservation
@@ -43,7 +43,7 @@ class SuccessConfig:
     threshold: float = THETA  # θ (LR §VI-A): σ ≥ θ counts as success
     step_cost: float = STEP_COST  # LR §VI-A: cost of a state below the threshold
     ensemble: int = 1  # nets averaged into σ (LR: one); > 1 lowers σ where the nets disagree
-    samples: int = 189  # LR §VI-B: grasp tests the predictor is trained on
+    samples: int = papers.GRASP_TESTS  # LR §VI-B: grasp tests the predictor is trained on
     heldout: int = 200  # fresh grasp tests the held-out figures are measured on
     # ours: grasp tests drawn where the first fit's σ ≥ check_level, added before a refit
     # (:func:`fit_checked`); 0: LR's single fit on the uniform tests
