@@ -60,6 +60,9 @@ figures = reproduce.run("jaco-cell", seed=0)["jaco-cell"]
 assert (here / "reports" / "jaco-cell.md").is_file()
 assert (here / "reports" / "artifacts" / "jaco_success_map.npz").is_file()
 assert digest() == committed, "reproduce changed the installed artifacts"
+from course_lib import cli  # an installed course refuses to overwrite its own files
+assert cli.main(["reproduce", "jaco-cell", "--update-artifacts"]) == 2
+assert digest() == committed
 print(json.dumps({"obs": len(obs), "cost": float(cost), "map_tests": figures.get("grasp_tests")}))
 """
 

@@ -114,28 +114,31 @@ class DQNSummary(TypedDict):
     seeds: dict[str, dict[str, Any]]
 
 
+def _keys(results: type) -> list[str]:
+    """The top-level keys a results file must hold: its TypedDict's (one owner of the format)."""
+    return sorted(results.__required_keys__)  # type: ignore[attr-defined]
+
+
 def load_src(path: str | Path = SRC_RESULTS) -> SRCResults:
     """``reproduce lr-src``'s results: figures, tables, maps, trajectories."""
-    return cast(SRCResults, artifacts.read_json(path, "lr-src results file", ("figures",)))
+    return cast(SRCResults, artifacts.read_json(path, "lr-src results file", _keys(SRCResults)))
 
 
 def load_combined(path: str | Path = COMBINED_RESULTS) -> CombinedResults:
     """``reproduce lr-combined``'s results: the LRC's Fig. 6 and the combined system's runs."""
     return cast(
         CombinedResults,
-        artifacts.read_json(path, "lr-combined results file", ("headline", "lrc", "combined")),
+        artifacts.read_json(path, "lr-combined results file", _keys(CombinedResults)),
     )
 
 
 def load_probes(path: str | Path = PROBES_RESULTS) -> ProbeResults:
     """``reproduce lr-probes``'s results: Fig. 6 against a worse LRC, the hand-over rules."""
     return cast(
-        ProbeResults, artifacts.read_json(path, "lr-probes results file", ("fig6", "handover"))
+        ProbeResults, artifacts.read_json(path, "lr-probes results file", _keys(ProbeResults))
     )
 
 
 def load_dqn_summary(path: str | Path = DQN_SUMMARY) -> DQNSummary:
     """The DQN comparison over seeds (``reproduce.lr_dqn.write_summary``)."""
-    return cast(
-        DQNSummary, artifacts.read_json(path, "DQN summary", ("budgets", "success_rate", "seeds"))
-    )
+    return cast(DQNSummary, artifacts.read_json(path, "DQN summary", _keys(DQNSummary)))
