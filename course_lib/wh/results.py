@@ -23,8 +23,8 @@ NETWORK = paths.DATA / "wh_network.npz"
 PROFILES = paths.DATA / "wh_profiles.npz"
 RESULTS = paths.DATA / "wh_results.json"
 # entries every run writes into the profiles (the chapter's and the report's figures read them)
-PROFILE_KEYS = ("metadata", "history", "starts", "image_error", "range_error", "first_features")
-PROFILE_KEYS += ("table_start", "table_converged", "table_step")
+PROFILE_KEYS: tuple[str, ...] = ("metadata", "history", "starts", "image_error", "range_error")
+PROFILE_KEYS += ("first_features", "table_start", "table_converged", "table_step")
 
 # headline name → (condition, field of its summary): the names the JSON, the chapter and the
 # sweep summary use for the figures they quote
