@@ -33,7 +33,6 @@ import course_lib
 from course_lib.core import paths
 
 ROOT = paths.checkout_root()
-SPHINX = Path(sys.executable).with_name("sphinx-build")
 CHROMIUM = Path("/usr/bin/chromium")  # Debian's package, as in tests_browser/
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update"]  # fmt: skip
@@ -55,7 +54,7 @@ def book(tmp_path_factory: pytest.TempPathFactory) -> Path:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not (out / "log.txt").exists():
             out.mkdir(exist_ok=True)
-            cmd = [str(SPHINX), "-W", "--keep-going", "-b", "html", "-c", "book",
+            cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-b", "html", "-c", "book",
                    "-D", "nb_execution_mode=off", "-d", str(out / "doctrees"), ".",
                    str(out / "html")]  # fmt: skip
             env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
