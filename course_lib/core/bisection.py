@@ -26,8 +26,9 @@ def bisect(
     one), and returns the midpoint. The caller vouches for ``inside(low)`` and not
     ``inside(high)``; they are not evaluated here.
     """
+    validate.function(inside, "inside", "float -> bool")
     if (iterations is None) == (tol is None):
-        raise ValueError("give exactly one of iterations and tol")
+        raise ValueError(f"give exactly one of iterations and tol, got {iterations!r} and {tol!r}")
     low, high = validate.real(low, "low"), validate.real(high, "high")
     if iterations is not None:
         for _ in range(validate.count(iterations, "iterations")):

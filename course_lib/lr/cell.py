@@ -34,6 +34,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
+from course_lib.core import validate
 from course_lib.lr.cameras import CellCameras
 from course_lib.lr.config import (
     N_ARM,
@@ -161,6 +162,8 @@ class JacoCell:
         35 × 20 cm area at start_height; bowl by :meth:`JacoConfig.random_bowl`), or
         default to the area's centre at start_height and the bowl at (0, 0) without an rng.
         """
+        if rng is not None and not isinstance(rng, np.random.Generator):
+            raise validate.ArgumentTypeError(f"rng must be a numpy Generator or None, got {rng!r}")
         cfg = self.config
         if tool_xyz is None:
             tool_xyz = (0.0, 0.0, cfg.start_height) if rng is None else cfg.random_start(rng)

@@ -176,7 +176,7 @@ class JacoGraspEnv(gym.Env):
         activation area |ι^H| ≤ 0.9 (LR §IV-A) are drawn again. ``options`` may fix
         ``tool_xyz`` and/or ``bowl_xy`` (area frame, m); other keys are refused."""
         options = validate.keys(options, "options", RESET_OPTIONS)
-        super().reset(seed=seed)
+        super().reset(seed=None if seed is None else validate.seed(seed))
         for _ in range(200):
             obs = self.cell.reset(
                 tool_xyz=options.get("tool_xyz"), bowl_xy=options.get("bowl_xy"), rng=self.np_random

@@ -145,6 +145,7 @@ def grasp_map(
 
 def zones(gm: GraspMap, min_points: int = 3) -> list[dict]:
     """Connected regions of success (8-neighbourhood) with their centre, area and bearing."""
+    min_points = validate.count(min_points, "min_points", low=1)
     labels, n = ndimage.label(gm.success, structure=np.ones((3, 3)))
     out = []
     for k in range(1, n + 1):
@@ -165,6 +166,9 @@ def zones(gm: GraspMap, min_points: int = 3) -> list[dict]:
 
 def border_mask(success: np.ndarray) -> np.ndarray:
     """Grid points with a differing outcome among their 8 neighbours."""
+    success = np.asarray(success)
+    if success.ndim != 2:
+        raise ValueError(f"success must be a 2-D grid of outcomes, got shape {success.shape}")
     grown = ndimage.maximum_filter(success.astype(int), size=3)
     shrunk = ndimage.minimum_filter(success.astype(int), size=3)
     return grown != shrunk

@@ -269,6 +269,10 @@ def train_lrc(
 
     ``step`` is a numpy Rprop step (Chapter 05's ``rprop_step``) run by
     :func:`course_lib.core.step_training.train_with_step`; None: ``torch.optim.Rprop``."""
+    if not isinstance(pairs, Pairs):
+        raise validate.ArgumentTypeError(f"pairs must be long_range.Pairs, got {pairs!r}")
+    if not isinstance(config, LRCConfig):
+        raise validate.ArgumentTypeError(f"config must be an LRCConfig, got {config!r}")
     if len(pairs) < 2:
         raise ValueError(f"need at least 2 pairs to train, got {len(pairs)}")
     model = nets.mlp([2, *config.hidden, 2], hidden="sigmoid", seed=config.seed)

@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import ListedColormap
 
-from course_lib.core import q_mlp
+from course_lib.core import q_mlp, validate
 from course_lib.lr.success import THETA
 from course_lib.lr.types import Cell
 
@@ -39,11 +39,14 @@ class PolicyMap:
 
 def policy_map(q: q_mlp.GreedyQ, base_angle: float, height: float, n: int = 15) -> PolicyMap:
     """Evaluate ``q`` at s = (ι_x, ι_y, base_angle, height, 0, 0) over ι ∈ [−1, 1]²."""
-    if int(n) < 2:
-        raise ValueError(f"n must be ≥ 2, got {n!r}")
-    if not (np.isfinite(base_angle) and np.isfinite(height)):
-        raise ValueError(f"base_angle and height must be finite, got {base_angle}, {height}")
-    axis = np.linspace(-1.0, 1.0, int(n))
+    if not callable(getattr(q, "all_actions", None)):
+        raise validate.ArgumentTypeError(
+            f"q must be a Q-function with all_actions(states) (q_mlp.GreedyQ), got {q!r}"
+        )
+    n = validate.count(n, "n", low=2)
+    validate.real(base_angle, "base_angle")
+    validate.real(height, "height")
+    axis = np.linspace(-1.0, 1.0, n)
     gx, gy = np.meshgrid(axis, axis)
     states = np.column_stack(
         [

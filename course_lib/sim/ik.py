@@ -14,6 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from course_lib.core import validate
+
 Residual = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]  # q → (error e, Jacobian J)
 Step = Callable[[np.ndarray, np.ndarray, float], np.ndarray]  # (J, e, λ) → Δq
 
@@ -37,7 +39,19 @@ def damped_least_squares(
     per iteration; each step is clipped to the joint limits ``low`` … ``high``. ``step(J, e, λ)``
     replaces the built-in step (Chapter 00's exercise drives the Jaco with the student's).
     """
-    q = np.array(q0, dtype=float)
+    validate.function(residual, "residual", "q -> (error e, Jacobian J)")
+    q = validate.array(q0, "q0", (None,)).copy()
+    low = validate.array(low, "low", q.shape, finite=False)  # ±inf: a joint without limits
+    high = validate.array(high, "high", q.shape, finite=False)
+    if np.any(np.isnan(low) | np.isnan(high) | (low > high)):
+        raise ValueError(f"low must not exceed high (joint limits), got {low} and {high}")
+    damping = validate.real(damping, "damping (λ²)", low=0.0)
+    iterations = validate.count(iterations, "iterations")
+    tol = validate.positive(tol, "tol")
+    if max_step is not None:
+        max_step = validate.positive(max_step, "max_step (rad)")
+    if step is not None:
+        validate.function(step, "step", "(J, e, λ) -> Δq")
     e = np.zeros(6)
     for _ in range(iterations):
         e, jac = residual(q)

@@ -347,6 +347,9 @@ class WHCell:
 
     def sense(self, noise: bool | None = None, guard: bool = True) -> np.ndarray:
         """S (12,), or :class:`SensorFault` naming each fault when ``guard`` is on."""
+        if noise is not None:
+            validate.flag(noise, "noise (True, False or None)")
+        validate.flag(guard, "guard")
         reading = self.read(noise)
         if reading.faults and guard:
             raise SensorFault("; ".join(reading.faults))

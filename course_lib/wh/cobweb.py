@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import matplotlib.pyplot as plt
 import numpy as np
 
+from course_lib.core import validate
+
 Step = Callable[[np.ndarray], np.ndarray]  # φ on an array of poses
 
 
@@ -36,10 +38,10 @@ def recursion_map(
 
 def stations(step: Step, x0: float, n: int) -> np.ndarray:
     """x_0 … x_n of the recursion, n steps without a stopping rule (a cobweb shows them all)."""
-    if int(n) < 0:
-        raise ValueError(f"n must be ≥ 0, got {n!r}")
-    xs = [float(x0)]
-    for _ in range(int(n)):
+    validate.function(step, "step", "x -> next x")
+    n = validate.count(n, "n")
+    xs = [validate.real(x0, "x0")]
+    for _ in range(n):
         xs.append(float(np.asarray(step(np.array([xs[-1]]))).reshape(-1)[0]))
     return np.array(xs)
 

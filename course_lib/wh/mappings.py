@@ -109,6 +109,10 @@ class LinearMapping:
 
 def rms_percent(mapping: Callable, S: np.ndarray, M: np.ndarray, norm: Normaliser) -> float:
     """RMS error in % of each component's maximum (WH §III: 4 % after training)."""
+    validate.function(mapping, "mapping", "S -> M")
+    if not isinstance(norm, Normaliser):
+        raise validate.ArgumentTypeError(f"norm must be a Normaliser, got {norm!r}")
+    S, M = validate.array(S, "S", (None, None)), validate.array(M, "M", (len(S), None))
     err = norm.outputs(np.asarray([mapping(s) for s in S])) - norm.outputs(M)
     return float(np.sqrt(np.mean(err**2)) * 100)
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from course_lib.core import rotations, servo
+from course_lib.core import rotations, servo, validate
 from course_lib.wh import cell as wh
 from course_lib.wh.cell import IMAGE, RANGE, WHCell
 from course_lib.wh.protocol import WHConfig
@@ -39,10 +39,18 @@ class WHStep:
 
 def step_angle(motion: np.ndarray) -> float:
     """Rotation angle (rad) of a motion's roll-pitch-yaw part."""
+    motion = validate.array(motion, "motion (°, °, °, mm, mm, mm in SI)", (6,))
     return float(rotations.geodesic_angle(np.eye(3), rotations.rpy_to_matrix(motion[:3])))
 
 
+def _config(config: WHConfig) -> WHConfig:
+    if not isinstance(config, WHConfig):
+        raise validate.ArgumentTypeError(f"config must be a WHConfig, got {config!r}")
+    return config
+
+
 def wh_step(config: WHConfig) -> WHStep:
+    _config(config)
     return WHStep(math.radians(config.rot_cap_deg), config.trans_cap_mm * 1e-3, config.rho)
 
 
@@ -52,6 +60,7 @@ class Settled:
     a translation below ``tol_trans`` (m). Averaging keeps sensor noise from deciding alone."""
 
     def __init__(self, config: WHConfig, history: Sequence[np.ndarray] | np.ndarray = ()):
+        _config(config)
         self.tol_rot = math.radians(config.tol_rot_deg)
         self.tol_trans = config.tol_trans_mm * 1e-3
         self.window = config.tol_window

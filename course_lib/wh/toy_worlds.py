@@ -260,6 +260,8 @@ class LearnedMapping:
 
 def fit_mapping(s: np.ndarray, m: np.ndarray, config: FitConfig = FitConfig()) -> LearnedMapping:
     """Train f' on samples (S_i, M_i) by conjugate gradient (WH §II-A, §III)."""
+    if not isinstance(config, FitConfig):
+        raise validate.ArgumentTypeError(f"config must be a FitConfig, got {config!r}")
     s, m = _finite(s, "S"), _finite(m, "M")
     s, m = (s.reshape(-1, 1) if s.ndim == 1 else s), (m.reshape(-1, 1) if m.ndim == 1 else m)
     if s.ndim != 2 or m.ndim != 2 or s.shape[0] != m.shape[0] or s.shape[0] < 2:
