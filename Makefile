@@ -38,7 +38,7 @@ KERNEL_SKIP := test_lab_environment test_wheel test_nbgrader test_grade_cli test
 	test_sweep test_animation test_grading test_paths test_readme_figures test_bad_input \
 	test_rotations test_ibvs test_wh_cell test_jaco_cell test_cobweb test_rotation_figures \
 	test_mapping_figures test_policy_map test_threshold_view test_camera_error \
-	test_kernel_guard test_fused_build test_book
+	test_kernel_guard test_fused_build test_book test_layers test_threads test_arithmetic test_workbook
 KERNEL_ENV := ATEN_CPU_CAPABILITY=default MKL_CBWR=COMPATIBLE
 test-kernels: $(STAMP)
 	$(PY) tests/kernel_guard.py $(KERNEL_ENV)
