@@ -28,7 +28,7 @@ import numpy as np
 
 from course_lib.core import papers, seeding, validate
 from course_lib.core.progress import bar
-from course_lib.lr import combined, evaluation, handover, long_range
+from course_lib.lr import combined, evaluation, handover, handover_rule, long_range
 from course_lib.lr.activation import ACTIVATION, in_activation_area, inside
 from course_lib.lr.types import Cell
 
@@ -265,33 +265,12 @@ def _summary(attempts: list[combined.Attempt]) -> dict:
     }
 
 
-def _paired_time(a: list, b: list) -> dict:
-    """Time per grasp, ``a`` minus ``b``, over attempts both grasped; t-interval of the mean."""
-    from scipy import stats
-
-    diff = np.array([x[1] - y[1] for x, y in zip(a, b, strict=True) if x[0] == y[0] == "grasped"])
-    out: dict[str, Any] = {"pairs": len(diff), "mean_s": float(diff.mean()) if len(diff) else None}
-    if len(diff) >= 2 and np.ptp(diff) > 0:
-        ci = stats.ttest_1samp(diff, 0.0).confidence_interval(0.95)
-        out["ci95_s"] = [float(ci.low), float(ci.high)]
-    else:
-        out["ci95_s"] = None
-    return out
-
-
 def sign_test(a: list, b: list) -> dict:
     """Paired outcomes: attempts grasped under only one rule, and the exact two-sided sign test
-    (McNemar's exact test) of "neither rule grasps more often" on them."""
-    from scipy.stats import binomtest
-
-    only_a = sum(x[0] == "grasped" != y[0] for x, y in zip(a, b, strict=True))
-    only_b = sum(y[0] == "grasped" != x[0] for x, y in zip(a, b, strict=True))
-    n = only_a + only_b
-    return {
-        "only_settle_first": int(only_a),
-        "only_at_once": int(only_b),
-        "p_two_sided": float(binomtest(only_b, n).pvalue) if n else None,
-    }
+    (McNemar's exact test) of "neither rule grasps more often" on them
+    (:func:`course_lib.lr.handover_rule.discordant`)."""
+    only_a, only_b, p = handover_rule.discordant(a, b)
+    return {"only_settle_first": only_a, "only_at_once": only_b, "p_two_sided": p}
 
 
 def handover_probe(
@@ -357,7 +336,7 @@ def handover_probe(
             }
         a = [o for rep in reps for o in rep[condition]["settle first"]["outcomes"]]
         b = [o for rep in reps for o in rep[condition]["take over at once"]["outcomes"]]
-        pooled[condition]["time_settle_minus_at_once"] = _paired_time(a, b)
+        pooled[condition]["time_settle_minus_at_once"] = handover_rule.paired_time(a, b)
         pooled[condition]["outcome_differs"] = int(
             sum(x[0] != y[0] for x, y in zip(a, b, strict=True))
         )
