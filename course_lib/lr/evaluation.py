@@ -193,7 +193,8 @@ def combined_experiments(
     seed: int,
     workers: int | None = None,
 ) -> dict:
-    """LR §VIII: random attempts vs the oracle, pursuit per radius, camera errors, image noise.
+    """LR §VIII: random attempts vs the oracle and two ablations on the same attempts (the other
+    hand-over rule, no height condition), pursuit per radius, camera errors, image noise.
 
     All attempts are drawn first (in the order of the streams) and then run as one batch on
     ``workers`` processes (None: the default count); each starts from a reset.

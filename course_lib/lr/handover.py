@@ -1,6 +1,8 @@
 """The short-range controller the combined system hands over to (LR §VIII): Chapter 06's learned
 SRC from its artifacts, or a scripted stand-in that steps to a rim grasp point it computes from
-the true bowl position (it cheats; the speed bound of the oracle uses the same point)."""
+the true bowl position (it cheats; the oracle's speed reference uses the same point). Also
+Chapter 08's student system: the student's kept σ, SRC and LRC (:func:`kept_system`) under
+their hand-over loop on the real cell (:class:`LoopCell`, :func:`loop_attempts`)."""
 
 from __future__ import annotations
 
