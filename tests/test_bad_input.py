@@ -780,3 +780,17 @@ def test_grade_outside_a_checkout_names_the_option(monkeypatch, tmp_path):
     monkeypatch.setattr(paths, "PACKAGE", tmp_path / "site" / "course_lib")
     with pytest.raises(paths.CheckoutNotFound, match=r"no checkout .* \(--solutions DIR\)$"):
         batch_grade.grade_folder(tmp_path / "sub")
+
+
+def test_broken_kept_work_falls_back_naming_the_file(monkeypatch, tmp_path, capsys):
+    from course_lib.course import workbook
+
+    monkeypatch.setenv(workbook.WORK_ENV, str(tmp_path))
+    workbook.save_arrays("net", "05", w=np.zeros(3))
+    (tmp_path / "net.npz").write_bytes(b"PK\x03\x04 truncated")
+    assert workbook.load_arrays("net") is None
+    assert f"{tmp_path / 'net.npz'} is not a readable .npz file" in capsys.readouterr().out
+    workbook.save_function("kept", test_broken_kept_work_falls_back_naming_the_file, "05")
+    (tmp_path / "kept.json").write_text("{truncated")
+    assert workbook.load_function("kept", abs) is abs
+    assert "does not load (JSONDecodeError" in capsys.readouterr().out

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from course_lib.core import artifacts
+
 WORK_ENV = "COURSE_LIB_WORK"
 
 
@@ -67,13 +69,13 @@ def load_function(
     if not path.is_file():
         print(f"[{name}] not found in {folder()}: using course_lib's {where}.")
         return fallback
-    meta = json.loads((folder() / f"{name}.json").read_text(encoding="utf-8"))
     import math
 
     import torch
 
     env: dict[str, Any] = {"np": np, "torch": torch, "math": math, **(namespace or {})}
     try:
+        meta = json.loads((folder() / f"{name}.json").read_text(encoding="utf-8"))
         exec(compile(path.read_text(encoding="utf-8"), str(path), "exec"), env)  # noqa: S102
         fn = env[meta["function"]]
     except Exception as e:  # a kept function that no longer runs falls back, visibly
@@ -100,8 +102,12 @@ def load_arrays(name: str) -> dict[str, np.ndarray] | None:
     if not path.is_file():
         print(f"[{name}] not found in {folder()}: using course_lib's.")
         return None
-    with np.load(path, allow_pickle=False) as z:
-        out = {k: z[k] for k in z.files if k != "__chapter__"}
-        chapter = str(z["__chapter__"]) if "__chapter__" in z.files else "?"
+    try:
+        with artifacts.open_npz(path, "kept set of arrays") as z:
+            out = {k: z[k] for k in z.files if k != "__chapter__"}
+            chapter = str(z["__chapter__"]) if "__chapter__" in z.files else "?"
+    except artifacts.ArtifactError as e:  # a kept file that no longer reads falls back, visibly
+        print(f"[{name}] {e}: using course_lib's.")
+        return None
     print(f"[{name}] using your version from Chapter {chapter}.")
     return out
