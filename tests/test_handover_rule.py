@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from course_lib.lr import handover_rule as hr
@@ -79,3 +80,23 @@ def test_discordant_is_the_sign_test_of_any_two_paired_runs():
     only_a, only_b, p = hr.discordant([G, G, F, F], [F, G, F, G])
     assert (only_a, only_b) == (1, 1) and p == 1.0
     assert hr.discordant([G], [G])[2] is None
+
+
+def test_kept_system_uses_the_students_parts_and_falls_back_visibly(capsys):
+    from course_lib.core import saved_policies
+    from course_lib.lr import handover, long_range, reduced_src, results, short_range, success
+
+    sigma = success.load_predictor(short_range.PREDICTOR_PATH)
+    policy = saved_policies.load_policy(short_range.POLICY_PATH)
+    lrc = long_range.LongRangeController.load(results.LRC_WEIGHTS)
+    model, short, parts = handover.kept_system(
+        sigma.arrays(), reduced_src.policy_arrays(policy), lrc.arrays()
+    )
+    assert parts == {"sigma": "yours", "src_policy": "yours", "lrc": "yours"}
+    point = np.array([[0.1, -0.2]])
+    assert short.controller.predictor(point) == sigma(point)
+    np.testing.assert_array_equal(model.predict(point), lrc.predict(point))
+    broken = {k: v for k, v in sigma.arrays().items() if k != "predictor_json"}
+    _, _, parts = handover.kept_system(broken, None, None)
+    assert parts == {"sigma": "committed", "src_policy": "committed", "lrc": "committed"}
+    assert "[sigma] your kept arrays do not load" in capsys.readouterr().out

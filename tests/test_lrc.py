@@ -193,3 +193,26 @@ def test_activation_extent_matches_the_fake_cameras_closed_form():
     ext = long_range.activation_extent(FakeCell(), height=0.10, reach=(0.15, 0.10), tol=1e-4)
     assert ext["+x"] == pytest.approx(0.11, abs=1e-3) and ext["-x"] == pytest.approx(0.07, abs=1e-3)
     assert ext["+y"] == pytest.approx(0.10, abs=1e-3) and ext["-y"] == pytest.approx(0.08, abs=1e-3)
+
+
+def _students_rprop_step(params, grad, prev_grad, step, etas, step_sizes):
+    same = grad * prev_grad
+    step = np.where(same > 0, np.minimum(step * etas[1], step_sizes[1]), step)
+    step = np.where(same < 0, np.maximum(step * etas[0], step_sizes[0]), step)
+    grad = np.where(same < 0, 0.0, grad)
+    return params - step * np.sign(grad), grad, step
+
+
+def test_a_kept_rprop_step_trains_the_lrc_and_the_lrc_is_kept(trained, tmp_path, monkeypatch):
+    from course_lib.course import workbook
+
+    monkeypatch.setenv(workbook.WORK_ENV, str(tmp_path))
+    model, train, held = trained
+    workbook.save_function("rprop_step", _students_rprop_step, chapter="05")
+    step = workbook.load_function("rprop_step", fallback=None)
+    assert step is not _students_rprop_step  # the kept source, run afresh
+    ours = long_range.train_lrc(train, SMALL, step=step)
+    np.testing.assert_allclose(ours.history, model.history, rtol=1e-4)
+    workbook.save_arrays("lrc", chapter="07", **ours.arrays())
+    again = long_range.LongRangeController.from_arrays(workbook.load_arrays("lrc"))
+    np.testing.assert_array_equal(again.predict(held.table), ours.predict(held.table))
