@@ -63,7 +63,7 @@ lab: $(STAMP)
 ## reruns only the chapters whose code changed; a chapter that fails fails the build with its
 ## traceback. Inline figures: MPLBACKEND is cleared as for make lab.
 book: $(STAMP)
-	env -u MPLBACKEND $(VENV)/bin/sphinx-build -W --keep-going -b html -c book . _build/html
+	env -u MPLBACKEND $(VENV)/bin/sphinx-build -W --keep-going -b html -c book -d _build/doctrees . _build/html
 	@echo "book: open _build/html/index.html"
 
 ## make release: regenerate notebooks/ from solutions/

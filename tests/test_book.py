@@ -165,6 +165,38 @@ def test_checks_catch_bad_pages(tmp_path: Path) -> None:
     assert len(network_loads(tmp_path)) == 3
 
 
+def test_animation_players_stay_offline() -> None:
+    """An executed chapter's animation player (matplotlib's to_jshtml, as course_lib.sim.clips
+    makes it) links Font Awesome from a CDN: the book drops that link and keeps the player; any
+    other network load in an output is reported (a warning, so make book's -W fails)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import animation
+
+    sys.path.insert(0, str(ROOT / "book" / "_ext"))
+    from course_book import offline_html
+
+    fig, ax = plt.subplots()
+    (line,) = ax.plot([0, 1], [0, 1])
+    player = animation.FuncAnimation(fig, lambda k: line.set_ydata([0, k]), frames=2).to_jshtml()
+    plt.close(fig)
+    assert network_loads_in(player)  # the CDN link is there before
+    html, loads = offline_html(player)
+    assert loads == [] and network_loads_in(html) == []
+    assert 'class="fa fa-play"' in html and "play_animation" in html
+    _, loads = offline_html('<script src="https://cdn.example/x.js"></script>' + player)
+    assert loads == ['<script src="https://']
+
+
+def network_loads_in(html: str) -> list[str]:
+    """The network loads of one HTML fragment, found as network_loads finds them."""
+    parser = _Refs()
+    parser.feed(html)
+    return [v for tag, _, v in parser.refs if tag != "a" and NETWORK.match(v.strip())]
+
+
 def test_each_chapter_has_provenance_and_download(book: Path) -> None:
     """Under each title: the student notebook's download (a copy of notebooks/NN.ipynb) and
     where the outputs come from (here: not executed)."""

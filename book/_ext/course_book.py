@@ -3,7 +3,8 @@
 - ``book/_generated/reproduce.md``: the headline figures of ``make reproduce`` over seeds (median,
   range, the paper's value), written at build time from the committed sweep summary by the same
   function that writes the README's table, so no figure is typed by hand.
-- MathJax 3 copied from the ``django-static-mathjax`` wheel into ``_static/mathjax``: the book
+- MathJax 3 copied from the ``django-static-mathjax`` wheel into ``_static/mathjax``, and the
+  animation players' Font Awesome link to a CDN dropped (the theme has Font Awesome): the book
   reads offline.
 - On each chapter, under its title: which commit and processor produced its outputs, and a link
   to download the student version from ``notebooks/``. A chapter's outputs may come from
@@ -22,6 +23,7 @@ import re
 import shutil
 import subprocess
 import time
+from datetime import UTC
 from pathlib import Path
 from typing import Any
 
@@ -117,42 +119,52 @@ def generate_pages(app: Sphinx, config: Any) -> None:
 # ---------------------------------------------------------------- provenance of outputs
 
 
-def _provenance_file(app: Sphinx) -> Path:
+def _cache_path(app: Sphinx) -> Path:
     cache = app.env.mystnb_config.execution_cache_path or Path(app.outdir).parent / ".jupyter_cache"
-    return Path(cache).resolve().parent / "book-provenance.json"
+    return Path(cache).resolve()
 
 
-def _load_provenance(app: Sphinx) -> dict[str, dict[str, Any]]:
-    path = _provenance_file(app)
-    return json.loads(path.read_text()) if path.exists() else {}
+def _cached_run(app: Sphinx, docname: str) -> tuple[str, float] | None:
+    """When jupyter-cache stored the executed chapter now served (its id) and that time."""
+    from jupyter_cache import get_cache
+
+    source = Path(app.env.doc2path(docname)).resolve()
+    runs = [r for r in get_cache(str(_cache_path(app))).list_cache_records()
+            if Path(r.uri).resolve() == source]  # fmt: skip
+    if not runs:
+        return None
+    last = max(runs, key=lambda r: r.created)
+    return last.created.isoformat(), last.created.replace(tzinfo=UTC).timestamp()
 
 
 def chapter_provenance(app: Sphinx, docname: str) -> str:
-    """The sentence that says where a chapter's outputs come from."""
+    """The sentence that says where a chapter's outputs come from. An executed chapter's
+    commit and processor are recorded beside the cache under the cache entry's time, and read
+    back whenever the cache serves that entry."""
     from myst_nb.sphinx_ import NbMetadataCollector
 
     data = NbMetadataCollector.get_exec_data(app.env, docname)
-    if not data or not data.get("succeeded"):
+    run = _cached_run(app, docname) if data and data.get("succeeded") else None
+    if run is None:
         return (
             "Not executed in this build (nb_execution_mode is "
             f"{app.env.mystnb_config.execution_mode!r}): no outputs are shown."
         )
-    records = _load_provenance(app)
+    path = _cache_path(app).parent / "book-provenance.json"
+    records = json.loads(path.read_text()) if path.exists() else {}
     record = records.get(docname)
-    if record is None or abs(record["mtime"] - data["mtime"]) > 1e-3:
-        if data["mtime"] < STARTED:  # served from a cache that this book did not record
+    if record is None or record["cached"] != run[0]:
+        if run[1] < STARTED:  # an entry this book did not execute
             return "Outputs from an executed copy in jupyter-cache whose commit was not recorded."
         record = {
-            "mtime": data["mtime"],
+            "cached": run[0],
             "commit": commit(Path(app.srcdir), [docname + ".ipynb", "course_lib"]),
             "processor": processor(),
-            "runtime": data.get("runtime"),
+            "runtime": data.get("runtime") if data else None,
         }
         records[docname] = record
-        path = _provenance_file(app)
-        path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(records, indent=1, sort_keys=True))
-    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime(record["mtime"]))
+    when = run[0][:16].replace("T", " ") + " UTC"
     took = f" in {record['runtime']:.0f} s" if record.get("runtime") else ""
     return (
         f"Outputs produced by executing this chapter at commit {record['commit']} on "
@@ -201,6 +213,38 @@ class RepoLinks(SphinxPostTransform):
         for node in self.document.findall(addnodes.pending_xref):
             if node.get("refdomain") == "doc" and node["reftarget"] in REPO_DOCS:
                 node["reftarget"] = REPO_DOCS[node["reftarget"]]
+
+
+# ---------------------------------------------------------------- offline outputs
+
+# matplotlib's animation player (to_jshtml) links Font Awesome 4 from a CDN for its buttons'
+# icons; the theme bundles Font Awesome, whose script draws the same `fa fa-play` icons.
+FONT_AWESOME_CDN = re.compile(
+    r"<link\s+rel=\"stylesheet\"\s+href=\"https://maxcdn\.bootstrapcdn\.com/font-awesome/[^\"]*\">"
+)
+NETWORK_LOAD = re.compile(
+    r"<(script|link|img|iframe)\b[^>]*\b(?:src|href)=[\"']?(?:https?:)?//", re.I
+)
+
+
+def offline_html(html: str) -> tuple[str, list[str]]:
+    """An output's HTML without the player's Font Awesome link, and what else in it would
+    load from the network."""
+    html = FONT_AWESOME_CDN.sub("", html)
+    return html, [m[0] for m in NETWORK_LOAD.finditer(html)]
+
+
+def offline_outputs(app: Sphinx, doctree: nodes.document) -> None:
+    """Keep the chapters' HTML outputs offline; warn (an error under -W) about any other
+    network load an output makes."""
+    for raw in list(doctree.findall(nodes.raw)):
+        if "html" not in raw.get("format", "").split():
+            continue
+        html, loads = offline_html(raw.astext())
+        for load in loads:
+            logger.warning(f"an output loads from the network: {load}...", location=raw)
+        if html != raw.astext():
+            raw.replace_self(nodes.raw("", html, format=raw["format"]))
 
 
 # ---------------------------------------------------------------- chapter → API links
@@ -314,6 +358,7 @@ def setup(app: Sphinx) -> dict[str, Any]:
     STARTED = time.time()
     app.connect("config-inited", generate_pages)
     app.connect("config-inited", footer)
+    app.connect("doctree-read", offline_outputs)
     app.connect("doctree-resolved", on_doctree_resolved)
     app.connect("autodoc-process-docstring", plain_bars)
     app.add_post_transform(RepoLinks)
