@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from course_lib.core import validate
 
@@ -76,7 +77,7 @@ def mask(image: np.ndarray, colour: ColourRange = BOWL) -> np.ndarray:
     )
 
 
-def normalise(pixel: np.ndarray, width: int, height: int) -> np.ndarray:
+def normalise(pixel: ArrayLike, width: int, height: int) -> np.ndarray:
     """Pixel coordinates (u, v) → (ι_x, ι_y) in [−1, 1] (pixel centres at u + 0.5)."""
     if width < 1 or height < 1:
         raise ValueError(f"width and height must be positive, got {width} x {height}")
