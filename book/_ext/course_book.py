@@ -222,6 +222,7 @@ class RepoLinks(SphinxPostTransform):
 FONT_AWESOME_CDN = re.compile(
     r"<link\s+rel=\"stylesheet\"\s+href=\"https://maxcdn\.bootstrapcdn\.com/font-awesome/[^\"]*\">"
 )
+WIDGET = "application/vnd.jupyter.widget-view+json"
 NETWORK_LOAD = re.compile(
     r"<(script|link|img|iframe)\b[^>]*\b(?:src|href)=[\"']?(?:https?:)?//", re.I
 )
@@ -239,6 +240,14 @@ def offline_outputs(app: Sphinx, doctree: nodes.document) -> None:
     network load an output makes."""
     for raw in list(doctree.findall(nodes.raw)):
         if "html" not in raw.get("format", "").split():
+            continue
+        if WIDGET in raw.astext():  # a slider's view: its figure is drawn by a live kernel
+            note = nodes.paragraph(classes=["widget-note"])
+            note += nodes.Text(
+                "An interactive widget stands here in the notebook: its sliders redraw the figure "
+                "in a running kernel. Download the chapter, or open it with make lab, to use it."
+            )
+            raw.replace_self(note)
             continue
         html, loads = offline_html(raw.astext())
         for load in loads:
