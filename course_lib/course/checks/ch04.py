@@ -223,9 +223,15 @@ def _direction_cases() -> list[Case]:
         Case(
             (_with_singular_values(np.multiply(images, 100), 8, 2), 0.05), 5, "same, in 1/100 units"
         ),
-        Case((_with_singular_values([2.0, 0.35, 0.35], 4, 3), 0.05), 3, "4 × 6: rank 3"),
         Case(
-            (_with_singular_values([3.3, 2.6, 2.2, 0.9, 0.7, 0.5], 12, 4), 0.05), 6, "12 × 6: full"
+            (_with_singular_values([2.0, 0.35, 0.35], 4, 3), 0.05),
+            3,
+            "4 × 6, two equal singular values",
+        ),
+        Case(
+            (_with_singular_values([3.3, 2.6, 2.2, 0.9, 0.7, 0.5], 12, 4), 0.05),
+            6,
+            "12 × 6, both sensor groups",
         ),
         Case((_with_singular_values(images, 8, 5), 0.005), 6, "8 × 6 with rtol 0.005"),
         *_drawn_direction_cases(),
