@@ -269,19 +269,37 @@ def check_dls_step(answer, quiet: bool = False) -> grading.CheckResult:
     )
 
 
+def _relative(tol: float):
+    compare = grading.relative_error(tol)
+
+    def close_enough(received, expected) -> bool:
+        try:
+            return compare(received, expected)
+        except (TypeError, ValueError):
+            return False
+
+    return close_enough
+
+
 @grading.exercise(
     CHAPTER,
-    reference=lambda: lambda: 9.9,
-    wrong=[lambda: lambda: 1000.0, lambda: lambda: 0.0, lambda: lambda: 100.0],
+    reference=lambda: lambda s: s / (s**2 + 0.01**2),
+    wrong=[
+        lambda: lambda s: 9.9,  # the value at s = 0.001, for every s
+        lambda: lambda s: 1.0 / s,  # undamped
+        lambda: lambda s: s / (s**2 + 0.01),  # λ, not λ²
+    ],
+    forbid=("course_lib.course.checks.ch00.reference_dls_step",),
 )
 def check_predicted_dls(answer, quiet: bool = False) -> grading.CheckResult:
-    """Predict, then run: Δq_2 for J = diag(1, 0.001), e = (0, 1), λ = 0.01 (s/(s² + λ²))."""
-    expected = float(reference_dls_step(np.diag([1.0, 1e-3]), np.array([0.0, 1.0]), 0.01)[1])
-    return grading.check_value(
-        "predicted_dls",
-        answer,
-        expected,
-        grading.relative_error(0.01),
-        "J = diag(1, 0.001), e = (0, 1), λ = 0.01",
-        quiet=quiet,
+    """Predict, then run: ``answer(s)`` → Δq_2 for J = diag(1, s), e = (0, 1), λ = 0.01, at the
+    prose's s = 0.001, at s = 0.1 and (hidden) at drawn s."""
+    drawn = 10 ** grading.case_rng(5).uniform(-4, 0, 2)
+    cases = [
+        Case((float(s),), float(_svd_filter(np.diag([1.0, s]), np.array([0.0, 1.0]), 0.01)[1]),
+             f"s = {s:.3g}")
+        for s in (1e-3, 0.1, *drawn)
+    ]  # fmt: skip
+    return grading.check_function(
+        "predicted_dls", answer, cases, _relative(0.01), show_inputs=False, quiet=quiet
     )
