@@ -141,9 +141,12 @@ TINY_WH = protocol.WHConfig(
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
-def test_reduced_wh_on_a_local_ray_with_two_seeds(tmp_path):
+def test_reduced_wh_on_a_local_ray_with_two_seeds_and_a_second_arithmetic(tmp_path):
     pytest.importorskip("ray")
-    agg = sweep.sweep("wh", [0, 1], tmp_path, options={"wh": {"config": TINY_WH}}, progress=False)
+    agg = sweep.sweep(
+        "wh", [0, 1], tmp_path, options={"wh": {"config": TINY_WH}}, progress=False, ray_cpus=2,
+        also={"generic": [0]},
+    )  # fmt: skip
     assert agg["failed"] == []
     for seed in (0, 1):
         folder = tmp_path / f"seed-{seed}"
@@ -154,6 +157,18 @@ def test_reduced_wh_on_a_local_ray_with_two_seeds(tmp_path):
     per_seed = agg["sections"]["wh"]["figures"]["train_rms_percent"]["values"]
     assert per_seed["0"] != per_seed["1"]  # the seeds ran different draws
     assert (tmp_path / "sweep_wh.md").exists() and (tmp_path / "summary.json").exists()
+    # the draw under the generic arithmetic: run with it, recorded, and kept apart
+    s = agg["sections"]["wh"]
+    assert s["seeds"] == [0, 1, "0@generic"]
+    assert s["arithmetic"]["0"]["aten_cpu_capability"] != "DEFAULT"
+    assert s["arithmetic"]["0@generic"] == {
+        "aten_cpu_capability": "DEFAULT", "ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE"
+    }  # fmt: skip
+    assert (tmp_path / "seed-0@generic" / "figures.json").is_file()
+    assert set(per_seed) == {"0", "1", "0@generic"} and None not in per_seed.values()
+    path = sweep.update_summary(agg, tmp_path / "committed.json")
+    command = sweep_summary.load_summary(path)["wh"]["command"]
+    assert command.endswith("--seeds 0,1 --ray-cpus 2 --also-arithmetic generic:0")
 
 
 def test_lr_runs_each_seed_end_to_end_on_a_reduced_protocol(tmp_path):
@@ -190,27 +205,6 @@ def test_lr_runs_each_seed_end_to_end_on_a_reduced_protocol(tmp_path):
     assert "lr-src.md" in (tmp_path / "index.md").read_text()
     agg = sweep.aggregate("lr", results)
     assert set(agg["sections"]) == {"lr-src", "lr-combined"}
-
-
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")
-def test_a_draw_under_another_arithmetic_runs_with_it_and_is_recorded(tmp_path):
-    pytest.importorskip("ray")
-    agg = sweep.sweep(
-        "wh", [0], tmp_path, options={"wh": {"config": TINY_WH}}, progress=False, ray_cpus=2,
-        also={"generic": [0]},
-    )  # fmt: skip
-    s = agg["sections"]["wh"]
-    assert agg["failed"] == [] and s["seeds"] == [0, "0@generic"]
-    assert s["arithmetic"]["0"]["aten_cpu_capability"] != "DEFAULT"
-    assert s["arithmetic"]["0@generic"] == {
-        "aten_cpu_capability": "DEFAULT", "ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE"
-    }  # fmt: skip
-    assert (tmp_path / "seed-0@generic" / "figures.json").is_file()
-    values = s["figures"]["train_rms_percent"]["values"]
-    assert set(values) == {"0", "0@generic"} and None not in values.values()
-    path = sweep.update_summary(agg, tmp_path / "committed.json")
-    command = sweep_summary.load_summary(path)["wh"]["command"]
-    assert command.endswith("--seeds 0 --ray-cpus 2 --also-arithmetic generic:0")
 
 
 def test_draws_and_their_folders(tmp_path):
