@@ -290,13 +290,18 @@ def check_value(
 
 
 def relative_error(tol: float) -> Callable[[Any, Any], bool]:
-    """Comparison for predicted quantities: |received − expected| ≤ tol·|expected|."""
+    """Comparison for predicted quantities: |received − expected| ≤ tol·|expected|; a received
+    value that is no number (None, a list, a string) simply fails."""
     validate.real(tol, "tol", low=0.0)
 
     def compare(received: Any, expected: Any) -> bool:
         if isinstance(received, str | bytes):
             return False  # a number in a string ('2.0') is no number, though float() reads it
-        r, e = float(received), float(expected)
+        try:
+            r = float(received)
+        except (TypeError, ValueError):
+            return False
+        e = float(expected)
         return math.isfinite(r) and abs(r - e) <= tol * abs(e)
 
     return compare

@@ -269,18 +269,6 @@ def check_dls_step(answer, quiet: bool = False) -> grading.CheckResult:
     )
 
 
-def _relative(tol: float):
-    compare = grading.relative_error(tol)
-
-    def close_enough(received, expected) -> bool:
-        try:
-            return compare(received, expected)
-        except (TypeError, ValueError):
-            return False
-
-    return close_enough
-
-
 @grading.exercise(
     CHAPTER,
     reference=lambda: lambda s: s / (s**2 + 0.01**2),
@@ -301,5 +289,5 @@ def check_predicted_dls(answer, quiet: bool = False) -> grading.CheckResult:
         for s in (1e-3, 0.1, *drawn)
     ]  # fmt: skip
     return grading.check_function(
-        "predicted_dls", answer, cases, _relative(0.01), show_inputs=False, quiet=quiet
+        "predicted_dls", answer, cases, grading.relative_error(0.01), show_inputs=False, quiet=quiet
     )

@@ -289,18 +289,6 @@ def _chord(gap_deg: float) -> float:
     return float(np.linalg.norm(q[0] - q[1]))
 
 
-def _relative(tol: float):
-    compare = grading.relative_error(tol)
-
-    def close_enough(received, expected) -> bool:
-        try:
-            return compare(received, expected)
-        except (TypeError, ValueError):
-            return False
-
-    return close_enough
-
-
 @grading.exercise(
     CHAPTER,
     reference=lambda: lambda gap_deg: 2 * np.cos(np.radians(gap_deg) / 4),
@@ -317,5 +305,10 @@ def check_predicted_chord(answer, quiet: bool = False) -> grading.CheckResult:
     gaps = [1.0, 90.0, *np.round(grading.case_rng(24).uniform(40, 160, 2), 1)]
     cases = [Case((float(g),), _chord(g), f"a gap of {g:g}°") for g in gaps]
     return grading.check_function(
-        "predicted_chord", answer, cases, _relative(0.01), show_inputs=False, quiet=quiet
+        "predicted_chord",
+        answer,
+        cases,
+        grading.relative_error(0.01),
+        show_inputs=False,
+        quiet=quiet,
     )

@@ -252,18 +252,6 @@ def check_pinhole_ratio(ratio_fn, quiet=False):
     return check_function("pinhole_ratio", ratio_fn, _cases(), close(1e-3), quiet=quiet)
 
 
-def _relative_or_false(tol: float):
-    compare = relative_error(tol)
-
-    def close_enough(received, expected) -> bool:
-        try:
-            return compare(received, expected)
-        except (TypeError, ValueError):
-            return False
-
-    return close_enough
-
-
 @exercise(
     CHAPTER,
     reference=lambda: lambda alpha_deg: 1.0 / np.sin(np.radians(alpha_deg)),
@@ -289,7 +277,7 @@ def check_predicted_cover(predicted, quiet=False):
         "predicted_cover",
         predicted,
         cases,
-        _relative_or_false(0.01),
+        relative_error(0.01),
         show_inputs=False,
         quiet=quiet,
     )
