@@ -21,7 +21,6 @@ SEED = 20261224  # a hidden test's draw, fixed here so that a failure reproduces
 # linearisation, a count at the prose's one setting): a copied value cannot be told from a
 # prediction. Their hidden test recomputes the value independently and rejects the wrong ones.
 SINGLE_VALUE = {
-    "02.check_predicted_fastest",
     "08.check_predicted_lrc_spells",
 }
 

@@ -243,16 +243,25 @@ def check_rho_limit(answer, quiet: bool = False) -> grading.CheckResult:
 
 @grading.exercise(
     CHAPTER,
-    reference=lambda: lambda: 0.5,
-    wrong=[lambda: lambda: 1.0, lambda: lambda: 0.25, lambda: lambda: 2.0],
+    reference=lambda: lambda k: 1.0 / k,
+    wrong=[
+        lambda: lambda k: 0.5,  # the fraction ρ_fastest/ρ* = 0.5, whatever k is
+        lambda: lambda k: 2.0 / k,  # the boundary ρ*, not the fastest ρ
+        lambda: lambda k: 0.5 / k,  # half of the one-step value
+        lambda: lambda k: k,  # the loop gain itself
+    ],
 )
 def check_predicted_fastest(answer, quiet: bool = False) -> grading.CheckResult:
-    """Predict, then run: the fastest scale factor as a fraction of ρ* (linearisation)."""
-    return grading.check_value(
+    """Predict, then run: ``answer(k)`` → the scale factor that needs the fewest steps near
+    S'_ref when the loop gain there is k = f'·g' (linearisation: one step, 1 − ρk = 0), at the
+    notebook's k and at drawn ones."""
+    gains = [2.0, 0.8, *np.round(grading.case_rng(24).uniform(0.3, 4.0, 2), 3)]
+    cases = [Case((float(k),), 1.0 / k, f"k = {k:g}") for k in gains]
+    return grading.check_function(
         "predicted_fastest",
         answer,
-        0.5,  # one step, 1 − ρk = 0, at ρ = 1/k; the boundary ρ* = 2/k
+        cases,
         grading.relative_error(0.01),
-        "ρ_fastest / ρ*",
+        show_inputs=False,
         quiet=quiet,
     )
