@@ -19,10 +19,9 @@ SEED = 20261224  # a hidden test's draw, fixed here so that a failure reproduces
 
 # Exercises whose answer is one number that no parameter changes (a universal constant of the
 # linearisation, a count at the prose's one setting): a copied value cannot be told from a
-# prediction. Their hidden test recomputes the value independently and rejects the wrong ones.
-SINGLE_VALUE = {
-    "08.check_predicted_lrc_spells",
-}
+# prediction. Their hidden test recomputes the value independently and rejects the wrong ones
+# (none today: every predict exercise takes a parameter).
+SINGLE_VALUE: set[str] = set()
 
 
 def _scipy_rpy(R):

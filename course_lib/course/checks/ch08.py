@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from course_lib.course.grading import Case, case_rng, check_function, check_value, equal, exercise
+from course_lib.course.grading import Case, case_rng, check_function, equal, exercise
 from course_lib.lr import combined
 
 CHAPTER = "08"
@@ -404,8 +404,23 @@ def lrc_spells(modes) -> int:
 KICKED = "the bowl is kicked away while the SRC acts"
 
 
-@exercise(CHAPTER, reference=lambda: lambda: 2, wrong=[lambda: lambda: 1, lambda: lambda: 0])
+@exercise(
+    CHAPTER,
+    reference=lambda: lambda kicks: kicks + 1,
+    wrong=[
+        lambda: lambda kicks: 2,  # the prose's one kick, for every count
+        lambda: lambda kicks: kicks,  # the first approach forgotten
+        lambda: lambda kicks: 2 * kicks + 1,  # a spell per lost and per regained view
+    ],
+)
 def check_predicted_lrc_spells(predicted, quiet=False):
-    """Predict, then run: how often the LRC takes charge when the bowl is kicked (LR §IV-A)."""
-    expected = lrc_spells(run_scenario(hand_over, KICKED)[1])
-    return check_value("predicted_lrc_spells", predicted, expected, equal, KICKED, quiet=quiet)
+    """Predict, then run: ``predicted(kicks)`` → how often the LRC takes charge when the bowl is
+    kicked out of the hand camera's view ``kicks`` times while the SRC acts (LR §IV-A: the LRC
+    acts whenever the object is outside the activation area); the one-kick scenario that the
+    notebook plays gives the count the hand-over loop really shows."""
+    one = lrc_spells(run_scenario(hand_over, KICKED)[1])
+    kicks = [1, 0, *(int(k) for k in case_rng(85).integers(2, 6, 2))]
+    cases = [Case((k,), one + (k - 1), f"{k} kick{'s' * (k != 1)}") for k in kicks]
+    return check_function(
+        "predicted_lrc_spells", predicted, cases, equal, show_inputs=False, quiet=quiet
+    )
