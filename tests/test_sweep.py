@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from course_lib import cli, reproduce
+from course_lib.core import arithmetic
 from course_lib.core import summary as sweep_summary
 from course_lib.core.headlines import HEADLINES, Headline
 from course_lib.reproduce import sweep
@@ -160,7 +161,8 @@ def test_reduced_wh_on_a_local_ray_with_two_seeds_and_a_second_arithmetic(tmp_pa
     # the draw under the generic arithmetic: run with it, recorded, and kept apart
     s = agg["sections"]["wh"]
     assert s["seeds"] == [0, 1, "0@generic"]
-    assert s["arithmetic"]["0"]["aten_cpu_capability"] != "DEFAULT"
+    here = arithmetic.active()  # a default draw computes as the process that started the sweep
+    assert s["arithmetic"]["0"]["aten_cpu_capability"] == here["aten_cpu_capability"]
     assert s["arithmetic"]["0@generic"] == {
         "aten_cpu_capability": "DEFAULT", "ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE"
     }  # fmt: skip
