@@ -39,8 +39,9 @@ KERNEL_SKIP := test_lab_environment test_wheel test_nbgrader test_grade_cli test
 	test_rotations test_ibvs test_wh_cell test_jaco_cell test_cobweb test_rotation_figures \
 	test_mapping_figures test_policy_map test_threshold_view test_camera_error \
 	test_kernel_guard test_fused_build test_book test_layers test_threads test_arithmetic test_workbook
-# the settings are course_lib.core.arithmetic's "generic" (a sweep's second arithmetic too)
-KERNEL_ENV = $(shell $(PY) -m course_lib.core.arithmetic generic)
+# course_lib.core.arithmetic's "generic" (a sweep's second arithmetic); tests/test_kernel_guard.py
+# fails when the two differ
+KERNEL_ENV := ATEN_CPU_CAPABILITY=default MKL_CBWR=COMPATIBLE
 test-kernels: $(STAMP)
 	$(PY) tests/kernel_guard.py $(KERNEL_ENV)
 	MPLBACKEND=Agg $(KERNEL_ENV) $(PY) -m pytest -n 2 -q -p no:cacheprovider \

@@ -13,12 +13,14 @@ MAKEFILE = Path(__file__).resolve().parents[1] / "Makefile"
 
 
 def kernel_env() -> list[str]:
-    """The settings of ``make test-kernels``: its Makefile's KERNEL_ENV names an arithmetic of
-    :mod:`course_lib.core.arithmetic`, the settings' one owner."""
-    line = re.search(r"^KERNEL_ENV = \$\(shell \$\(PY\) -m course_lib.core.arithmetic (\w+)\)$",
-                     MAKEFILE.read_text(), re.M)  # fmt: skip
-    assert line, "the Makefile's KERNEL_ENV asks course_lib.core.arithmetic"
-    return [f"{k}={v}" for k, v in arithmetic.env(line[1]).items()]
+    """The settings of ``make test-kernels`` (its Makefile's KERNEL_ENV line)."""
+    line = re.search(r"^KERNEL_ENV := (.+)$", MAKEFILE.read_text(), re.M)
+    assert line, "the Makefile defines KERNEL_ENV"
+    return line[1].split()
+
+
+def test_the_makefiles_arithmetic_is_the_sweeps_generic_one():
+    assert kernel_env() == [f"{k}={v}" for k, v in arithmetic.env("generic").items()]
 
 
 def test_the_makefiles_arithmetic_moves_torchs_bits_and_an_idle_setting_does_not():

@@ -55,9 +55,3 @@ def active() -> dict[str, str]:
         "aten_cpu_capability": str(torch.backends.cpu.get_cpu_capability()),
         **{k: os.environ.get(k, "") for k in names},
     }
-
-
-if __name__ == "__main__":  # ``python -m course_lib.core.arithmetic NAME``: its settings, for make
-    import sys
-
-    print(" ".join(f"{k}={v}" for k, v in env(sys.argv[1]).items()))
