@@ -280,6 +280,19 @@ class TrainingResult:
     episodes: list[dict]  # per episode: greedy, steps, cost, outcome, transitions so far
 
 
+def episode_record(index: int, greedy: bool, ep: Episode, transitions: int) -> dict:
+    """One line of a training log: the episode, its kind, its length, cost and outcome, and the
+    transitions stored after it."""
+    return {
+        "episode": index,
+        "greedy": greedy,
+        "steps": ep.steps,
+        "cost": ep.cost,
+        "outcome": ep.outcome,
+        "transitions": transitions,
+    }
+
+
 def train(
     env: gym.Env,
     learner: NFQ,
@@ -319,16 +332,7 @@ def train(
         data = data.extend(ep.transitions)
         learner.update(data, _goal_states(data, cfg.hint_to_goal))
         kept.append(learner.q.weights())
-        log.append(
-            {
-                "episode": i,
-                "greedy": eps == 0.0,
-                "steps": ep.steps,
-                "cost": ep.cost,
-                "outcome": ep.outcome,
-                "transitions": len(data),
-            }
-        )
+        log.append(episode_record(i, eps == 0.0, ep, len(data)))
     goals = _goal_states(data, cfg.hint_to_goal)
     for _ in wrap(range(cfg.offline_updates), desc="NFQ offline updates"):
         learner.update(data, goals)

@@ -150,16 +150,7 @@ def run(
         ep = nfq.run_episode(env, policy, seed=int(rng.integers(2**31)), max_steps=config.max_steps)
         goals[0] = _goal_states(data.extend(ep.transitions), config.hint_to_goal)
         data = call(ep.transitions)
-        log.append(
-            {
-                "episode": i,
-                "greedy": eps == 0.0,
-                "steps": ep.steps,
-                "cost": ep.cost,
-                "outcome": ep.outcome,
-                "transitions": len(data),
-            }
-        )
+        log.append(nfq.episode_record(i, eps == 0.0, ep, len(data)))
     goals[0] = _goal_states(data, config.hint_to_goal)
     for _ in wrap(range(config.offline_updates), desc="NFQ offline updates"):
         data = call(None)
