@@ -63,11 +63,11 @@ from course_lib.wh.protocol import (
     STREAMS,
     WHConfig,
     collect_usable,
-    far_enough,
     feature_errors,
     motion_deg_mm,
     motion_si,
     sample_motions,
+    servo_starts,
 )
 from course_lib.wh.results import Learning, WHResult
 from course_lib.wh.servo_runs import Run, Settled, servo_run, wh_step
@@ -202,16 +202,8 @@ def _servo_runs(
     cell.place(cell.reference)
     s_ref_single = cell.sense()  # one noisy look at the reference
     s_ref = goal_pattern(cell, config.goal_readings)  # S_ref as the servo uses it
-    s_true = cell.read(noise=False).vector  # the noise-free reference pattern
     say(f"drawing {config.starts} starts at least {config.start_min_error} (px, px, mm) away")
-    _, starts, start_rejected = collect_usable(
-        cell,
-        config,
-        config.starts,
-        streams.rng("starts"),
-        accept=far_enough(s_true, config),
-        noise=False,
-    )
+    starts, start_rejected = servo_starts(cell, config, streams.rng("starts"))
     s_scale = norm.s_std
 
     def runs_of(name: str, make_run: Callable[[np.ndarray], Run]) -> list[Run]:

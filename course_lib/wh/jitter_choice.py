@@ -24,7 +24,7 @@ from course_lib.core import artifacts, paths, seeding, servo, validate
 from course_lib.wh.cell import WHCell, WHCellConfig
 from course_lib.wh.experiment import goal_pattern
 from course_lib.wh.mappings import sensor_spread, train, training_set
-from course_lib.wh.protocol import STREAMS, WHConfig, collect_usable, far_enough
+from course_lib.wh.protocol import STREAMS, WHConfig, collect_usable, servo_starts
 from course_lib.wh.servo_runs import servo_run
 from course_lib.wh.summary import summarise
 
@@ -51,15 +51,7 @@ def method_errors(
         cell.place(cell.reference)
         spread = sensor_spread(cell, config.noise_readings)
         cell.place(cell.reference)
-        s_true = cell.read(noise=False).vector
-        _, starts, _ = collect_usable(
-            cell,
-            config,
-            config.starts,
-            streams.rng("starts"),
-            accept=far_enough(s_true, config),
-            noise=False,
-        )
+        starts, _ = servo_starts(cell, config, streams.rng("starts"))
         out = {}
         for scale in scales:
             cfg = replace(config, jitter_scale=float(scale))

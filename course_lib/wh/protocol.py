@@ -178,6 +178,17 @@ def far_enough(s_goal: np.ndarray, config: WHConfig) -> Callable[[np.ndarray], b
     return test
 
 
+def servo_starts(cell, config: WHConfig, rng: np.random.Generator) -> tuple[np.ndarray, int]:
+    """The servo runs' start motions: ``config.starts`` reachable poses whose noise-free reading
+    is :func:`far_enough` from the cell's at its current pose (the reference); also the draws
+    rejected."""
+    s_true = cell.read(noise=False).vector
+    _, starts, rejected = collect_usable(
+        cell, config, config.starts, rng, accept=far_enough(s_true, config), noise=False
+    )
+    return starts, rejected
+
+
 def feature_errors(S: np.ndarray, s_goal: np.ndarray) -> np.ndarray:
     """Table II's layout: per feature k (image point k, range finder k) |ΔX|, |ΔY|, |Δd|."""
     d = np.abs(np.asarray(S) - s_goal)
