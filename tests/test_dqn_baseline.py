@@ -204,3 +204,57 @@ def test_starts_in_goal_counts_the_starts_where_any_policy_grasps():
             for t, b in dqn_protocol.final_starts(cell, 0, p.src)
         )
         assert 0 < dqn_protocol.starts_in_goal(cell, 0, sigma, p) == by_hand < n
+
+
+def test_hyperparameters_reach_sb3s_dqn(task, monkeypatch):
+    """Each DQNConfig field is what SB3's DQN runs with; the gradient steps counted by hand:
+    rollouts of train_freq = 2 transitions end at 2, 4, …, 40; SB3 trains after each one that
+    ends past learning_starts = 10 (12, 14, …, 40: 15 rollouts), gradient_steps = 3 each."""
+    import stable_baselines3
+
+    made = []
+
+    class Spy(stable_baselines3.DQN):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
+    monkeypatch.setattr(stable_baselines3, "DQN", Spy)
+    config = dqn_baseline.DQNConfig(
+        exploration_steps=20, learning_rate=3e-4, learning_starts=10, batch_size=16, train_freq=2,
+        gradient_steps=3, target_update_interval=7, exploration_final_eps=0.1, buffer_size=500,
+        gamma=0.9,
+    )  # fmt: skip
+    run = dqn_baseline.train_dqn(task[0], [40], seed=0, config=config)
+    (model,) = made
+    assert (model.learning_rate, model.learning_starts, model.batch_size) == (3e-4, 10, 16)
+    assert (model.train_freq.frequency, model.gradient_steps) == (2, 3)
+    assert model.target_update_interval == 7 and model.buffer_size == 500
+    assert (model.exploration_final_eps, model.gamma) == (0.1, 0.9)
+    assert model.exploration_fraction == pytest.approx(0.5)  # 20 of 40 transitions
+    assert model._n_updates == 15 * 3
+    assert run.hyperparameters["target_update_interval"] == 7
+
+
+def test_tuned_protocol_takes_exactly_the_searched_values():
+    params = {
+        "target_update_interval": 500, "learning_rate": 1e-3, "learning_starts": 0,
+        "train_freq": 1, "gradient_steps": 2, "batch_size": 64, "exploration": 0.25,
+        "exploration_final_eps": 0.02,
+    }  # fmt: skip
+    p = dqn_protocol.tuned(params, budget=100, multiples=(1, 3))
+    assert p.dqn.target_update_interval == 500 and p.exploration == 0.25 and p.budget == 100
+    assert dqn_protocol.params_of(p) == params
+    assert dqn_protocol.params_of(dqn_protocol.DQNProtocol())["target_update_interval"] == 10_000
+    with pytest.raises(ValueError, match="params"):
+        dqn_protocol.tuned({k: v for k, v in params.items() if k != "batch_size"})
+    with pytest.raises(ValueError, match="params"):
+        dqn_protocol.tuned({**params, "tau": 0.5})
+    with pytest.raises(ValueError, match="exploration_steps"):
+        dqn_protocol.DQNProtocol(dqn=dqn_baseline.DQNConfig(exploration_steps=10))
+    with pytest.raises(ValueError, match="target_update_interval"):
+        dqn_baseline.DQNConfig(target_update_interval=0)
+    with pytest.raises(ValueError, match="learning_rate"):
+        dqn_baseline.DQNConfig(learning_rate=0.0)
+    with pytest.raises(ValueError, match="exploration_final_eps"):
+        dqn_baseline.DQNConfig(exploration_final_eps=1.5)

@@ -6,13 +6,19 @@ or `print`). This test reads every markdown cell of `solutions/` and fails on a 
 exemption covers.
 
 A figure is a decimal number (0.37), a number or a range with a unit (13 cm, 8–12 cm, 98 %, 25°),
-a multiplier (1.6 times, twenty-fold) or a count "k of n". It is exempt when it is
-1. inside LaTeX math or inline code, which state equations, definitions, bounds and parameters;
+a multiplier (1.6 times, twenty-fold), a count "k of n", a number in words with a unit ("two
+degrees", "forty per cent"), any number after a word of approximation ("about 30", "roughly
+two", "≈ 115", "~0.4"), or a number after ≈ or \\sim in LaTeX ($\\approx 0.37$; ≈ 0 and ≈ 1 state
+limits, not measurements). It is exempt when it is
+1. inside LaTeX math (but for ≈ and \\sim) or inline code, which state equations, definitions,
+   bounds and parameters;
 2. directly after a relation (=, ≤, ≥, <, >; ≈ is not one), a definition such as θ = 0.95;
 3. quoted from a paper: within `CITED` characters before it, in its sentence, the source is named
    (WH, LR, the paper, Table, Fig., §, an author), as in "LR Table I: 0.8006" or "WH's 0.37 px";
 4. a protocol constant of its chapter in `CONSTANTS`: a dimension, period, limit or setting of a
-   cell or a protocol, fixed by the scene files and the configs, not measured.
+   cell or a protocol, fixed by the scene files and the configs, not measured; or a closed form
+   worked by hand;
+5. a chapter's estimate of its study time.
 """
 
 from __future__ import annotations
@@ -32,6 +38,23 @@ FIGURE = re.compile(
     rf"(?<![\w.§±/])±?(?:{SPAN}\s?(?:times\b|-fold\b|{UNIT}(?![\w/]))|{WORDS}-fold\b"
     rf"|\d+ (?:of|out of) \d+\b|{NUMBER}\.\d+|\d*\.\d+(?![\w.]))"
 )
+NUMBER_WORD = (
+    r"(?:two|three|four|five|six|seven|eight|nine|ten|eleven|twelve|fifteen|twenty|thirty|forty"
+    r"|fifty|sixty|seventy|eighty|ninety|hundred|thousand|a dozen|half a)"
+)
+UNIT_WORD = (
+    r"(?:degrees?(?! of freedom)|centimet(?:re|er)s?|millimet(?:re|er)s?|met(?:re|er)s?|pixels?"
+    r"|per ?cent|seconds?|minutes?|hours?)"
+)
+WORD_FIGURE = re.compile(rf"\b{NUMBER_WORD}(?:[ -]{NUMBER_WORD})?\s+{UNIT_WORD}\b", re.I)
+APPROX_WORD = r"(?:about|roughly|around|nearly|near|almost|approximately|some)"
+APPROX = re.compile(
+    rf"(?:\b{APPROX_WORD}\s+|~\s?|≈\s?)"
+    rf"(?:{SPAN}(?:\s?{UNIT}(?![\w/]))?|{NUMBER_WORD}\b|one\b)(?!\s+(?:fixed\s+)?ax[ie]s)",
+    re.I,
+)
+MATH_APPROX = re.compile(rf"(?:\\approx|\\sim|≈)\s*({NUMBER})")
+STUDY_TIME = re.compile(r"Study time", re.I)
 MASK = re.compile(r"```.*?```|\$\$.*?\$\$|\$[^$\n]+\$|`[^`\n]+`", re.S)
 RELATION = re.compile(r"(?:[=≤≥<>]|\\le|\\ge)\s*$")
 SOURCE = re.compile(
@@ -53,7 +76,13 @@ CONSTANTS: dict[str, dict[str, str]] = {
         "35 × 20 × 20 cm": AREA,
         "0–3 cm": "the WH cell's range finders (wh.cell.WHCellConfig)",
     },
-    "01": {"90°": "WH's stated range of motion (quoted)", "−90°": "a chart's bound (quoted)"},
+    "01": {
+        "90°": "WH's stated range of motion (quoted)",
+        "−90°": "a chart's bound (quoted)",
+        "≈0.5": "closed form: the quaternion chart's Lipschitz constant, 2 sin(α/4)/α → 1/2",
+        "≈115": "closed form: a jump J = 2 over 1° (0.01745 rad)",
+        "≈360": "closed form: a jump J = 2π over 1°",
+    },
     "02": {
         "6 px": "the 1-D world's sensor noise (reproduce.mapping)",
         "10 px": "where the distorted mapping's bump sits (reproduce.mapping)",
@@ -87,6 +116,7 @@ CONSTANTS: dict[str, dict[str, str]] = {
         "10 s": "the training episodes' 100 steps of 100 ms (NFQConfig.max_steps)",
         "±15 cm": "the bowl displacements of LR's policy selection (LR §VI-C)",
         "10 %": "SB3's DQN anneals ε over 10 % of the budget (lr.dqn_baseline.DQNConfig)",
+        "about 100": "closed form: Q < 1 holds at most 1/0.01 steps of cost 0.01",
     },
     "07": {
         "8 cm": "the tool offset of Figure 1's scene",
@@ -135,16 +165,43 @@ COMMON = {
 }
 
 
+def _math_figures(markdown: str) -> list[tuple[int, str]]:
+    """(position, "≈ N") for each number after ≈ or \\sim inside LaTeX math, but ≈ 0 and ≈ 1."""
+    found = []
+    for span in MASK.finditer(markdown):
+        if span.group().startswith("`"):
+            continue
+        for m in MATH_APPROX.finditer(span.group()):
+            if float(m[1].replace("−", "-")) not in (0.0, 1.0):
+                found.append((span.start(), f"≈ {m[1]}"))
+    return found
+
+
 def figures(markdown: str, constants: dict[str, str] = COMMON) -> list[str]:
     """The figures in a markdown cell that no exemption covers."""
     text = MASK.sub(lambda m: " " * len(m.group()), markdown)
-    found = []
-    for m in FIGURE.finditer(text):
-        before = text[: m.start()]
-        sentence = SENTENCE_END.split(before)[-1][-CITED:]
-        figure = m.group()
-        if RELATION.search(before) or SOURCE.search(sentence) or figure in constants:
+    matches = [(m.start(), m.group()) for m in FIGURE.finditer(text)]
+    matches += [(m.start(), m.group()) for m in WORD_FIGURE.finditer(text)]
+    matches += [(m.start(), m.group()) for m in APPROX.finditer(text)]
+    matches += _math_figures(markdown)
+    found, seen = [], set()
+    for start, figure in sorted(matches):
+        before = text[:start]
+        sentence = SENTENCE_END.split(before)[-1]
+        if (
+            RELATION.search(before)
+            or SOURCE.search(sentence[-CITED:])
+            or STUDY_TIME.search(sentence)
+        ):
             continue
+        core = re.sub(rf"^{APPROX_WORD}\s+|^[~≈]\s?", "", figure, flags=re.I)
+        if figure in constants or core in constants or figure.replace("≈ ", "≈") in constants:
+            continue
+        if core in ("0", "1"):
+            continue  # ≈ 0, near 1: a limit, not a measurement
+        if any(start < s + len(f) and s < start + len(figure) for s, f in seen):
+            continue  # one figure matched twice ("about 13 cm" and "13 cm")
+        seen.add((start, figure))
         found.append(figure)
     return found
 
@@ -154,6 +211,25 @@ def test_a_typed_measurement_is_found():
     assert figures(cell) == ["0.37 px", "98 %"]
     many = "a pixel covers 1.6 times more, twenty-fold past the border, 3 of 10 policies, 8–12 cm"
     assert figures(many) == ["1.6 times", "twenty-fold", "3 of 10", "8–12 cm"]
+
+
+def test_figures_in_words_in_latex_and_approximate_are_found():
+    assert figures("the error stays under about two degrees") == ["about two"]
+    assert figures("it drifted forty per cent, roughly 30 policies") == [
+        "forty per cent", "roughly 30",
+    ]  # fmt: skip
+    assert figures("a gain of $\\approx 0.37$ and ~12 steps, near 2 throughout") == [
+        "≈ 0.37", "~12", "near 2",
+    ]  # fmt: skip
+    assert figures("the quotient $\\sim 115$ for a flip") == ["≈ 115"]
+
+
+def test_words_limits_and_study_times_are_not_figures():
+    assert figures("a frame turns about one fixed axis, or about eight axes") == []
+    assert figures("at most three degrees of freedom; $s_i \\approx 0$ and $k \\approx 1$") == []
+    assert figures("the gain stays near 1; a bump near 10 px", {"10 px": "a setting"}) == []
+    assert figures("**Study time:** about three hours, one sitting") == []
+    assert figures("a gain of $\\approx 115$", {"≈115": "a closed form"}) == []
 
 
 def test_definitions_citations_and_constants_are_not_figures():

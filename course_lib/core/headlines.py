@@ -111,7 +111,12 @@ HEADLINES: dict[str, tuple[Headline, ...]] = {
         Headline("success_rate/1x", "DQN success at NFQ's robot time"),
         Headline("success_rate/3x", "DQN success at 3× NFQ's robot time"),
         Headline("success_rate/10x", "DQN success at 10× NFQ's robot time"),
+        Headline("success_rate/30x", "DQN success at 30× NFQ's robot time"),
         Headline("dqn_steps_per_cpu_s", "DQN transitions per CPU second"),
+    ),
+    "lr-dqn-search": (
+        Headline("trials", "DQN configurations tried"),
+        Headline("chosen_mean_score", "chosen DQN's mean success over the search seeds"),
     ),
     "lr-combined": (
         Headline(

@@ -299,9 +299,12 @@ def train(
     seed: int = 0,
     classify: Callable[[bool, dict], int] = outcome_from_info,
     progress: Callable[..., Any] | None = None,
+    after_episode: Callable[[int, NFQ, list[dict]], Any] | None = None,
 ) -> TrainingResult:
     """LR §VI-C's schedule: alternate greedy and ε-greedy episodes, one NFQ update after each;
     then ``offline_updates`` updates on the stored data, keeping the last ``keep_policies``.
+    ``after_episode(episodes so far, learner, log)`` is called after each episode's update (a
+    learning curve's checkpoints); it must not change the learner.
 
     With ``hint_to_goal`` = n > 0, each update also gets the last n goal states reached
     (successors of GOAL transitions) as hint-to-goal patterns (Riedmiller 2005).
@@ -333,6 +336,8 @@ def train(
         learner.update(data, _goal_states(data, cfg.hint_to_goal))
         kept.append(learner.q.weights())
         log.append(episode_record(i, eps == 0.0, ep, len(data)))
+        if after_episode is not None:
+            after_episode(i + 1, learner, log)
     goals = _goal_states(data, cfg.hint_to_goal)
     for _ in wrap(range(cfg.offline_updates), desc="NFQ offline updates"):
         learner.update(data, goals)

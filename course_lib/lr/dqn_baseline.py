@@ -19,8 +19,8 @@ Two adaptations give DQN NFQ's view of the task; neither is an SB3 hyper-paramet
   onto [−1, 1] by :func:`course_lib.lr.short_range.state_bounds`. SB3 feeds a Box observation
   to its network unscaled, and τ_z and v_x, v_y vary by centimetres.
 
-SB3's hyper-parameters stay at its defaults except the exploration schedule's length
-(:class:`DQNConfig`).
+The hyper-parameters are SB3's defaults unless given (:class:`DQNConfig`); Chapter 06 runs both
+the defaults and the values tuned for this task and budget by ``reproduce lr-dqn-search``.
 """
 
 from __future__ import annotations
@@ -47,21 +47,44 @@ from course_lib.lr.success import SuccessPredictor
 
 @dataclass(frozen=True)
 class DQNConfig:
-    """The DQN run: SB3's defaults, except where ε's schedule ends.
+    """The DQN run's hyper-parameters, each at SB3's default except where ε's schedule ends.
 
-    SB3 anneals ε from 1 to 0.05 over ``exploration_fraction`` = 10 % of the run's total steps.
-    One run is evaluated at several budgets, so the schedule is fixed in steps instead:
-    ``exploration_steps`` (None: SB3's 10 % of the longest budget). With 10 % of the smallest
-    budget, the run's first steps are exactly SB3's default run at that budget.
+    SB3 anneals ε from ``exploration_initial_eps`` to ``exploration_final_eps`` over
+    ``exploration_fraction`` = 10 % of the run's total steps. One run is evaluated at several
+    budgets, so the schedule is fixed in steps instead: ``exploration_steps`` (None: SB3's 10 %
+    of the longest budget). The tuned values come from ``reproduce lr-dqn-search``
+    (:func:`course_lib.lr.results.load_dqn_search`).
     """
 
-    exploration_steps: int | None = None  # ε reaches 0.05 after this many steps
+    exploration_steps: int | None = None  # ε reaches exploration_final_eps after these steps
+    learning_rate: float = 1e-4
+    learning_starts: int = 100  # transitions collected before the first gradient step
+    batch_size: int = 32
+    train_freq: int = 4  # transitions between gradient phases
+    gradient_steps: int = 1  # gradient steps per phase
+    target_update_interval: int = 10_000  # transitions between target-network copies
+    exploration_final_eps: float = 0.05
+    buffer_size: int = 1_000_000
+    gamma: float = 0.99
     threads: int = 1  # torch threads: the 64–64 MLP gains nothing from more
 
     def __post_init__(self) -> None:
         if self.exploration_steps is not None:
             validate.count(self.exploration_steps, "exploration_steps", low=1)
-        validate.count(self.threads, "threads", low=1)
+        validate.real(self.learning_rate, "learning_rate", low=0.0, open_low=True)
+        validate.count(self.learning_starts, "learning_starts")
+        for name in ("batch_size", "train_freq", "gradient_steps", "target_update_interval",
+                     "buffer_size", "threads"):  # fmt: skip
+            validate.count(getattr(self, name), name, low=1)
+        validate.real(self.exploration_final_eps, "exploration_final_eps", low=0.0, high=1.0)
+        validate.real(self.gamma, "gamma", low=0.0, high=1.0, open_low=True)
+
+    def sb3_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of SB3's ``DQN`` these fields set (ε's schedule aside)."""
+        names = ("learning_rate", "learning_starts", "batch_size", "train_freq",
+                 "gradient_steps", "target_update_interval", "exploration_final_eps",
+                 "buffer_size", "gamma")  # fmt: skip
+        return {n: getattr(self, n) for n in names}
 
 
 @dataclass(frozen=True)
@@ -201,9 +224,8 @@ def train_dqn(
 ) -> DQNRun:
     """One SB3 DQN run of ``max(budgets)`` transitions, its Q-network kept at each budget.
 
-    SB3's defaults throughout (``MlpPolicy`` 64–64 ReLU, lr 1e-4, buffer 10⁶, learning from
-    step 100, batch 32, γ 0.99, a gradient step every 4 transitions, target copy every 10⁴,
-    ε annealed from 1 to 0.05) except ε's schedule length (:class:`DQNConfig`). ``progress(n)``
+    SB3's ``MlpPolicy`` (64–64 ReLU) with the hyper-parameters of ``config``
+    (:class:`DQNConfig`: SB3's defaults unless tuned). ``progress(n)``
     is called per transition, ``at_budget(budget, q_net, training episodes by outcome)`` when a
     budget is reached (training waits for it)."""
     from stable_baselines3 import DQN
@@ -217,7 +239,7 @@ def train_dqn(
     if explore > total:
         raise ValueError(f"exploration_steps must be ≤ the largest budget {total}, got {explore}")
     set_torch_threads(config.threads)
-    kwargs: dict[str, Any] = {"exploration_fraction": explore / total}
+    kwargs: dict[str, Any] = {"exploration_fraction": explore / total, **config.sb3_kwargs()}
     model = DQN("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs)
     nets: dict[int, torch.nn.Module] = {}
     outcomes: dict[int, dict[str, int]] = {}

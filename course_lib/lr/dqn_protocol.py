@@ -4,11 +4,13 @@ the budgets DQN is given, and the very starts on which lr-src scores the SRC at 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from course_lib.core import seeding, validate
 from course_lib.core.summary import load_summary
 from course_lib.lr import short_range, src_protocol, success
 from course_lib.lr.cell import JacoCell, JacoConfig
+from course_lib.lr.dqn_baseline import DQNConfig
 
 # lr-src's streams (the same σ and evaluation starts at the same seed) and DQN's own
 STREAMS = {**src_protocol.STREAMS, "dqn": max(src_protocol.STREAMS.values()) + 1}
@@ -29,7 +31,7 @@ class DQNProtocol:
     height gate and the evaluation starts."""
 
     budget: int | None = None  # transitions; None: NFQ's (:func:`nfq_budget`)
-    multiples: tuple[int, ...] = (1, 3, 10)  # budgets evaluated, in multiples of NFQ's
+    multiples: tuple[int, ...] = (1, 3, 10, 30)  # budgets evaluated, in multiples of NFQ's
     src: src_protocol.SRCProtocol = src_protocol.SRCProtocol()
     # ε's schedule in multiples of NFQ's budget: SB3's default 10 % of a run of NFQ's budget, so
     # that the run up to 1× is SB3's default run at NFQ's budget
@@ -38,8 +40,22 @@ class DQNProtocol:
     # trained as lr-src trains it at this seed (389 more grasp tests)
     retrain_predictor: bool = False
     threads: int = 1
+    # SB3's hyper-parameters other than ε's schedule length (owned by ``exploration``)
+    dqn: DQNConfig = DQNConfig()
+    hyperparameters: str = "SB3's defaults"  # where ``dqn`` and ``exploration`` come from
+    # NFQ's learning curve beside DQN's: NFQ trained as lr-src trains it at the seed, on the same
+    # σ, its greedy Q tested after these episodes (and lr-src's SRC at the end), on the same
+    # starts; () for none
+    nfq_checkpoints: tuple[int, ...] = (50, 100, 150, 200, 250)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.dqn, DQNConfig):
+            raise validate.ArgumentTypeError(f"dqn must be a DQNConfig, got {self.dqn!r}")
+        if self.dqn.exploration_steps is not None:
+            raise ValueError(
+                "dqn.exploration_steps must be None: the protocol's exploration (a multiple of"
+                " NFQ's budget) sets ε's schedule"
+            )
         if self.budget is not None:
             validate.count(self.budget, "budget", low=1)
         validate.counts(self.multiples, "multiples", low=1)
@@ -50,6 +66,40 @@ class DQNProtocol:
         validate.flag(self.retrain_predictor, "retrain_predictor")
         if not isinstance(self.src, src_protocol.SRCProtocol):
             raise validate.ArgumentTypeError(f"src must be an SRCProtocol, got {self.src!r}")
+        validate.counts(self.nfq_checkpoints, "nfq_checkpoints", low=1,
+                        high=self.src.nfq.episodes)  # fmt: skip
+        if list(self.nfq_checkpoints) != sorted(set(self.nfq_checkpoints)):
+            raise ValueError(f"nfq_checkpoints must be increasing, got {self.nfq_checkpoints}")
+
+
+TUNED = ("learning_rate", "learning_starts", "batch_size", "train_freq", "gradient_steps",
+         "target_update_interval", "exploration_final_eps")  # fmt: skip
+"""The :class:`DQNConfig` fields the search tunes; with the protocol's ``exploration``."""
+
+
+def tuned(params: dict, **kwargs) -> DQNProtocol:
+    """The protocol with a search's hyper-parameters ``params`` (the :data:`TUNED` fields and
+    ``exploration``); other fields from ``kwargs``."""
+    names = {*TUNED, "exploration"}
+    if set(params) != names:
+        raise ValueError(f"params must give exactly {sorted(names)}, got {sorted(params)}")
+    dqn = DQNConfig(**{k: params[k] for k in TUNED})
+    return DQNProtocol(dqn=dqn, exploration=params["exploration"], **kwargs)
+
+
+def committed_tuned(path: str | Path | None = None, **kwargs) -> DQNProtocol:
+    """The protocol with the committed search's chosen hyper-parameters
+    (``course_lib/data/lr_dqn_search.json``, written by ``reproduce lr-dqn-search``)."""
+    from course_lib.lr import results
+
+    search = results.load_dqn_search(path or results.DQN_SEARCH)
+    kwargs.setdefault("hyperparameters", "tuned by lr-dqn-search (committed)")
+    return tuned(search["chosen"]["params"], **kwargs)
+
+
+def params_of(p: DQNProtocol) -> dict:
+    """The tuned fields of a protocol, as :func:`tuned` takes them."""
+    return {**{k: getattr(p.dqn, k) for k in TUNED}, "exploration": p.exploration}
 
 
 def final_starts(cell: JacoCell, seed: int, p: src_protocol.SRCProtocol) -> list:

@@ -1,9 +1,9 @@
 """The committed results of LR's full runs, as the chapters and reports read them.
 
-``reproduce lr-src`` (Chapters 05–06), ``lr-combined`` (07–08), ``lr-probes`` (07–08) and
-``lr-dqn`` (06) write these files into ``course_lib/data/`` with ``--update-artifacts``; each
-loader names the file and says what is wrong with it when it cannot be read
-(:func:`course_lib.core.artifacts.read_json`).
+``reproduce lr-src`` (Chapters 05–06), ``lr-combined`` (07–08), ``lr-probes`` (07–08),
+``lr-dqn`` and ``lr-dqn-search`` (06) write these files into ``course_lib/data/`` with
+``--update-artifacts``; each loader names the file and says what is wrong with it when it
+cannot be read (:func:`course_lib.core.artifacts.read_json`).
 """
 
 from __future__ import annotations
@@ -23,7 +23,9 @@ LRC_WEIGHTS = paths.DATA / "lrc_weights.npz"
 LRC_PAIRS = paths.DATA / "lrc_pairs.npz"
 COMBINED_RESULTS = paths.DATA / "lr_combined_results.json"
 PROBES_RESULTS = paths.DATA / "lr_probes.json"
-DQN_SUMMARY = paths.DATA / "lr_dqn_summary.json"
+DQN_SUMMARY = paths.DATA / "lr_dqn_summary.json"  # the tuned DQN over seeds
+DQN_DEFAULTS_SUMMARY = paths.DATA / "lr_dqn_defaults_summary.json"  # SB3's defaults over seeds
+DQN_SEARCH = paths.DATA / "lr_dqn_search.json"  # the hyper-parameter search and its choice
 
 
 class SRCFigures(TypedDict):
@@ -114,6 +116,24 @@ class DQNSummary(TypedDict):
     seeds: dict[str, dict[str, Any]]
 
 
+class DQNSearch(TypedDict):
+    """The file ``lr_dqn_search.json``: every trial of the search (its hyper-parameters, search
+    seed and success at each budget) and the configuration chosen for ``lr-dqn``."""
+
+    command: str
+    processor: str
+    search_seeds: list[int]
+    nfq_budget_transitions: int
+    multiples: list[int]
+    space: dict[str, Any]
+    sampler: str
+    trials: list[dict[str, Any]]
+    confirmation: list[dict[str, Any]]
+    candidates: list[dict[str, Any]]
+    chosen: dict[str, Any]
+    wall_s: float
+
+
 def _keys(results: type) -> list[str]:
     """The top-level keys a results file must hold: its TypedDict's (one owner of the format)."""
     return sorted(results.__required_keys__)  # type: ignore[attr-defined]
@@ -142,3 +162,8 @@ def load_probes(path: str | Path = PROBES_RESULTS) -> ProbeResults:
 def load_dqn_summary(path: str | Path = DQN_SUMMARY) -> DQNSummary:
     """The DQN comparison over seeds (``reproduce.lr_dqn.write_summary``)."""
     return cast(DQNSummary, artifacts.read_json(path, "DQN summary", _keys(DQNSummary)))
+
+
+def load_dqn_search(path: str | Path = DQN_SEARCH) -> DQNSearch:
+    """The DQN hyper-parameter search (``reproduce lr-dqn-search``) and its chosen values."""
+    return cast(DQNSearch, artifacts.read_json(path, "DQN search file", _keys(DQNSearch)))

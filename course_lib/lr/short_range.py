@@ -158,18 +158,21 @@ def train_src(
     seed: int = 0,
     progress: Callable | None = None,
     cell_config: JacoConfig | None = None,
+    after_episode: Callable | None = None,
 ) -> tuple[nfq.TrainingResult, Any]:
     """LR §VI-C: NFQ on ``JacoGraspEnv`` with the predictor's cost (σ ≥ θ: goal at cost 0,
     else 0.01; the bowl leaving the view: LR's virtual self-transition; with the predictor's
     ``heights``, σ's verdict counts, and the tool moves, only within that τ_z range), in a cell
     of ``cell_config`` (default ``JacoConfig()``). Returns the training result and the
-    environment (whose cell can evaluate the policies)."""
+    environment (whose cell can evaluate the policies). ``after_episode``: as
+    :func:`course_lib.core.nfq.train`'s."""
     env = JacoGraspEnv(
         cost=PredictorCost.of(predictor), config=cell_config, max_steps=config.max_steps
     )
     low, high = state_bounds(env.cell)
     learner = nfq.NFQ(q_mlp.directions_3d(), low, high, config)
-    return nfq.train(env, learner, seed=seed, progress=progress), env
+    result = nfq.train(env, learner, seed=seed, progress=progress, after_episode=after_episode)
+    return result, env
 
 
 def start_poses(

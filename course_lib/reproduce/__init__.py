@@ -41,6 +41,10 @@ SECTIONS: dict[str, tuple[str, str]] = {
         "course_lib.reproduce.lr_dqn",
         "Chapter 06: NFQ against SB3's DQN, success against robot time (LR §VI-D)",
     ),
+    "lr-dqn-search": (
+        "course_lib.reproduce.lr_dqn_search",
+        "Chapter 06: SB3's DQN tuned for the SRC task and NFQ's budget, on seeds of its own",
+    ),
     "lr-combined": (
         "course_lib.reproduce.lr_combined",
         "Chapters 07–08: LRC and the combined system (LR §VII–VIII)",
@@ -61,8 +65,10 @@ NEEDS: dict[str, tuple[str, ...]] = {
 }
 
 # group name -> sections; a section name is also accepted on the command line.
+# ``all`` leaves out the one-off tuning of DQN (lr-dqn-search, about an hour on 2 cores): lr-dqn
+# runs the committed search's choice.
 GROUPS: dict[str, list[str]] = {
-    "all": list(SECTIONS),
+    "all": [s for s in SECTIONS if s != "lr-dqn-search"],
     "lr": ["lr-src", "lr-combined"],
 }
 
