@@ -258,3 +258,51 @@ def test_tuned_protocol_takes_exactly_the_searched_values():
         dqn_baseline.DQNConfig(learning_rate=0.0)
     with pytest.raises(ValueError, match="exploration_final_eps"):
         dqn_baseline.DQNConfig(exploration_final_eps=1.5)
+
+
+def test_nfq_curve_tests_nfq_at_its_checkpoints_on_dqn_s_starts():
+    """A reduced NFQ run: its greedy Q tested after episodes 2 and 4, lr-src's SRC at the end,
+    each on the same starts as DQN's; robot time counted from the episodes' steps."""
+    import dataclasses
+
+    from course_lib.lr import src_protocol
+
+    base = src_protocol.SRCProtocol()
+    src = src_protocol.SRCProtocol(
+        nfq=dataclasses.replace(base.nfq, episodes=6, offline_updates=2, keep_policies=3),
+        final_starts=2, selected_from=3,
+    )  # fmt: skip
+    p = dqn_protocol.DQNProtocol(budget=50, multiples=(1,), src=src, nfq_checkpoints=(2, 4))
+    saved = []
+    curve = lr_dqn.nfq_curve(0, p, saved.append)
+    points = curve["points"]
+    assert [pt["episodes"] for pt in points] == [2, 4, 6] and curve["complete"]
+    assert [pt["offline_updates"] for pt in points] == [0, 0, 2]
+    steps = [pt["transitions"] for pt in points]
+    assert steps == sorted(steps) and steps[0] > 0
+    n = len(src.final_bowls) * src.final_starts
+    for pt in points:
+        assert pt["success_rate"] * n == pytest.approx(round(pt["success_rate"] * n), abs=1e-3)
+        assert pt["robot_time_min"] == round(pt["transitions"] * 0.1 / 60, 2)
+    assert len(saved) == 4  # at each point, then complete
+    with pytest.raises(ValueError, match="nfq_checkpoints"):
+        dqn_protocol.DQNProtocol(src=src, nfq_checkpoints=(7,))
+    with pytest.raises(ValueError, match="nfq_checkpoints"):
+        dqn_protocol.DQNProtocol(nfq_checkpoints=(100, 50))
+
+
+def test_summary_gives_nfq_s_curve_over_the_seeds_that_ran_it():
+    def seed(k, rates):
+        points = [
+            {"episodes": e, "success_rate": r, "robot_time_min": e / 10} for e, r in rates.items()
+        ]
+        return {
+            "seed": k, "processor": "cpu", "nfq_budget_transitions": 100,
+            "budget_transitions": {"1x": 100}, "success_rate": {"1x": 0.1},
+            "nfq_curve": {"points": points},
+        }  # fmt: skip
+
+    s = lr_dqn.summarise([seed(0, {50: 0.2, 300: 0.9}), seed(1, {50: 0.4})], "cmd")
+    assert s["nfq_curve"]["50"]["success_rate"]["median"] == pytest.approx(0.3)
+    assert s["nfq_curve"]["300"]["success_rate"]["values"] == {"0": 0.9, "1": None}
+    assert s["nfq_curve"]["300"]["robot_time_min"]["n"] == 1

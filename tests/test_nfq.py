@@ -458,3 +458,25 @@ def test_fused_kernel_rejects_mismatched_buffers():
             0.1,
             *cfg,
         )
+
+
+def test_after_episode_sees_each_episode_and_changes_nothing():
+    """The learning-curve hook is called once per episode, after its update, with the log so
+    far; a run with it equals a run without it bit for bit."""
+    env = Reach1DEnv(Reach1DConfig(step=0.15, width=0.1, max_steps=20))
+    cfg = nfq.NFQConfig(rprop=RpropConfig(20), episodes=6, offline_updates=3, max_steps=20)
+
+    def run(hook):
+        learner = nfq.NFQ(q_mlp.one_hot_actions(3), [-1], [1], cfg)
+        return nfq.train(env, learner, seed=4, after_episode=hook)
+
+    seen = []
+
+    def hook(n, learner, log):
+        seen.append((n, len(log), learner.updates))
+
+    with_hook, without = run(hook), run(None)
+    assert seen == [(n, n, n) for n in range(1, 7)]
+    for a, b in zip(with_hook.policies, without.policies, strict=True):
+        assert all(np.array_equal(a[k], b[k]) for k in a)
+    assert with_hook.episodes == without.episodes
