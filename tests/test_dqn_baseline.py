@@ -150,8 +150,9 @@ def test_summary_lists_budgets_a_seed_did_not_reach():
         lr_dqn.summarise([], "cmd")
 
 
-def test_committed_summary_follows_from_its_seeds_records():
-    s = lr_results.load_dqn_summary()
+@pytest.mark.parametrize("path", [lr_results.DQN_SUMMARY, lr_results.DQN_DEFAULTS_SUMMARY])
+def test_committed_summary_follows_from_its_seeds_records(path):
+    s = lr_results.load_dqn_summary(path)
     for k, b in s["budgets"].items():
         assert b["transitions"] == int(k.removesuffix("x")) * s["nfq_budget_transitions"]
         for seed, run in s["seeds"].items():
@@ -161,6 +162,8 @@ def test_committed_summary_follows_from_its_seeds_records():
             if c is not None:
                 assert sum(c["outcomes"].values()) == run["eval_starts"]
                 assert c["success_rate"] == round(c["outcomes"]["grasped"] / run["eval_starts"], 4)
+    again = lr_dqn.summarise(list(s["seeds"].values()), s["command"])
+    assert {k: again[k] for k in s} == s  # the aggregate (NFQ's curve too) from the seeds' records
 
 
 def test_dqn_draws_its_own_stream_beside_lr_src_s():
