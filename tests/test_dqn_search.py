@@ -82,3 +82,16 @@ def test_the_committed_search_and_what_lr_dqn_ran_with_it():
     assert dqn_protocol.params_of(dqn_protocol.committed_tuned()) == s["chosen"]["params"]
     for run in lr_results.load_dqn_summary()["seeds"].values():
         assert run["tuned"] == s["chosen"]["params"]
+
+
+def test_the_section_writes_its_report_and_artifact(monkeypatch, tmp_path):
+    from course_lib.reproduce.report import Report
+
+    monkeypatch.setattr(search, "trial", fake_trial)
+    report = Report("lr-dqn-search", "the search", tmp_path, tmp_path / "artifacts")
+    figures = search.run(0, report, trials=6, confirm=2, workers=1, budget=10)
+    record = lr_results.load_dqn_search(tmp_path / "artifacts" / lr_results.DQN_SEARCH.name)
+    assert figures["trials"] == len(record["trials"]) == 6
+    assert figures["chosen"] == record["chosen"]["params"]
+    assert figures["chosen_mean_score"] == record["chosen"]["mean_score"]
+    assert "Every trial, best first" in report.write().read_text()
