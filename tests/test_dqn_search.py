@@ -37,7 +37,7 @@ def test_suggestions_lie_in_the_space_and_make_a_protocol():
 def test_search_seeds_are_not_the_evaluation_s():
     from course_lib.core.summary import load_summary
 
-    evaluated = {int(k.split("@")[0]) for k in load_summary()["lr-src"]["seeds"]}
+    evaluated = {int(str(k).split("@")[0]) for k in load_summary()["lr-src"]["seeds"]}
     evaluated |= set(range(10)) | {int(k) for k in lr_results.load_dqn_summary()["seeds"]}
     assert not set(search.SEARCH_SEEDS) & evaluated
 
